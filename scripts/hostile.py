@@ -313,6 +313,198 @@ def make_mappings(d: Path) -> dict[str, Path]:
     }
 
 
+HEV = "crossover-hev-p2"
+
+
+def _mutate_numbers(text: str, values, skip=()) -> list[tuple[str, str]]:
+    """(label, text) variants with one numeric value of ``text`` replaced, for each key in turn."""
+    num = re.compile(r"^(\s*)([a-z_0-9]+)(\s*=\s*)(-?[0-9][0-9.e+-]*)\s*$", re.M)
+    seen, out = set(), []
+    for i, m in enumerate(num.finditer(text)):
+        key = m.group(2)
+        if key in seen or key in skip:
+            continue
+        seen.add(key)
+        for val in values[i % 2::2] if len(values) > 4 else values:
+            out.append((f"{key}={val}", text[:m.start()] + f"{m.group(1)}{key}{m.group(3)}{val}" + text[m.end():]))
+    return out
+
+
+def make_hybrid_vehicles(d: Path) -> dict[str, Path]:
+    """The P2 hybrid with hostile battery, motor and [hybrid] values."""
+    from importlib import resources
+    text = (resources.files("tractive.vehicle.library") / f"{HEV}.toml").read_text(encoding="utf-8")
+    start = text.index("[hybrid]")
+    head, tail = text[:start], text[start:]
+    v = {}
+    for label, new in _mutate_numbers(tail, ["nan", "inf", "-1", "0", "1e308", "1e-6"]):
+        v[label] = w(d / "hev" / f"{len(v):03d}.toml", head + new)
+    v["soc_min=soc_max"] = w(d / "hev" / "socmm.toml", head + tail.replace("soc_min = 0.35", "soc_min = 0.80"))
+    v["ocv_decreasing"] = w(d / "hev" / "ocvdec.toml", head + tail.replace(
+        "ocv_v = [228.0, 250.0, 259.0, 266.0, 274.0, 290.0]", "ocv_v = [290.0, 274.0, 266.0, 259.0, 250.0, 228.0]"))
+    v["soc_axis_short"] = w(d / "hev" / "socax.toml", head + tail.replace(
+        "soc_axis = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]", "soc_axis = [0.0, 1.0]"))
+    v["eff_above_1"] = w(d / "hev" / "eff.toml", head + tail.replace("[0.550,", "[1.550,", 1))
+    v["eff_nan"] = w(d / "hev" / "effnan.toml", head + tail.replace("[0.550,", "[nan,", 1))
+    v["eff_ragged"] = w(d / "hev" / "effrag.toml", head + tail.replace("0.798],", "],", 1))
+    v["architecture_p4"] = w(d / "hev" / "p4.toml", head + tail.replace('architecture = "p2"', 'architecture = "p4"'))
+    v["no_battery"] = w(d / "hev" / "nobat.toml", head + tail[:tail.index("[hybrid.battery]")])
+    v["converter_added"] = w(d / "hev" / "conv.toml", (resources.files("tractive.vehicle.library") /
+                                                       f"{PICKUP}.toml").read_text(encoding="utf-8") + "\n" + tail)
+    return v
+
+
+def make_studies(d: Path, short: Path) -> dict[str, Path]:
+    """Small study files (2 configurations on a 60 s cycle) and hostile variants."""
+    good = (f'name = "tiny"\nvehicle = "sedan-v6-5at"\ncycles = ["{short}"]\n\n[wot]\nmetrics = ["t_0_60_mph_s"]\n\n'
+            f'[rankings]\nftp_city = "{short}"\nftp_highway = "{short}"\ncr_city = "{short}"\n'
+            f'cr_highway = "{short}"\n\n[axes]\ndisplacement_l = [3.0]\nfinal_drive = [3.0, 3.4]\n')
+    s = {"good": w(d / "study" / "good.toml", good)}
+    variants = {
+        "empty": "", "binary": bytes(range(256)) * 10, "malformed": good.replace("=", "", 2),
+        "unknown_key": good + "\nwarp = 9\n", "no_axes": good[:good.index("[axes]")],
+        "no_cycles": good.replace(f'cycles = ["{short}"]', "cycles = []"),
+        "unknown_cycle": good.replace(f'cycles = ["{short}"]', 'cycles = ["no-such-cycle"]'),
+        "unknown_vehicle": good.replace('"sedan-v6-5at"', '"warp-drive"'),
+        "vehicle_devzero": good.replace('"sedan-v6-5at"', '"/dev/zero"'),
+        "cycle_devzero": good.replace(f'cycles = ["{short}"]', 'cycles = ["/dev/zero"]'),
+        "fd_nan": good.replace("final_drive = [3.0, 3.4]", "final_drive = [nan, 3.4]"),
+        "fd_inf": good.replace("final_drive = [3.0, 3.4]", "final_drive = [inf]"),
+        "fd_neg": good.replace("final_drive = [3.0, 3.4]", "final_drive = [-3.0]"),
+        "fd_zero": good.replace("final_drive = [3.0, 3.4]", "final_drive = [0.0]"),
+        "fd_tiny": good.replace("final_drive = [3.0, 3.4]", "final_drive = [0.01]"),
+        "fd_huge": good.replace("final_drive = [3.0, 3.4]", "final_drive = [1e308]"),
+        "fd_range_rev": good.replace("final_drive = [3.0, 3.4]", 'final_drive = "3.8:2.4:0.2"'),
+        "fd_range_zero": good.replace("final_drive = [3.0, 3.4]", 'final_drive = "0:0:0"'),
+        "fd_range_huge": good.replace("final_drive = [3.0, 3.4]", 'final_drive = "1:1000:1e-9"'),
+        "fd_text": good.replace("final_drive = [3.0, 3.4]", 'final_drive = "fast"'),
+        "fd_empty": good.replace("final_drive = [3.0, 3.4]", "final_drive = []"),
+        "fd_dup": good.replace("final_drive = [3.0, 3.4]", "final_drive = [3.0, 3.0]"),
+        "displ_nan": good.replace("displacement_l = [3.0]", "displacement_l = [nan]"),
+        "displ_neg": good.replace("displacement_l = [3.0]", "displacement_l = [-3.0]"),
+        "displ_huge": good.replace("displacement_l = [3.0]", "displacement_l = [1e6]"),
+        "many_configs": good.replace("final_drive = [3.0, 3.4]", 'final_drive = "2:4:0.0001"'),
+        "gearbox_0": good + '\n[[axes.gearbox]]\nlabel = "g"\ngears = 0\nspread = 4\nfirst = 3\nprogression = 1\n',
+        "gearbox_100": good + '\n[[axes.gearbox]]\nlabel = "g"\ngears = 100\nspread = 4\nfirst = 3\n'
+                              'progression = 1\n',
+        "gearbox_spread_nan": good + '\n[[axes.gearbox]]\nlabel = "g"\ngears = 5\nspread = nan\nfirst = 3\n'
+                                     'progression = 1\n',
+        "ranking_unknown": good.replace(f'ftp_city = "{short}"', 'ftp_city = "hwfet"'),
+        "wot_unknown": good.replace('metrics = ["t_0_60_mph_s"]', 'metrics = ["warp_factor"]'),
+        "wot_empty": good.replace('metrics = ["t_0_60_mph_s"]', "metrics = []"),
+        "axis_unknown": good + "flux_gw = [1.21]\n",
+        "infeasible_cycle": good.replace(f'"{short}"', f'"{d / "cycle_mph300.csv"}"'),
+    }
+    for k, v in variants.items():
+        s[k] = w(d / "study" / f"{k}.toml", v)
+    s["devzero"] = Path("/dev/zero")
+    s["missing"] = d / "study" / "no_such.toml"
+    return s
+
+
+def make_results(d: Path, env: dict, study: Path) -> dict[str, Path]:
+    """A real results file from a tiny study run, and broken copies of it."""
+    good = d / "study" / "results.parquet"
+    if not good.exists():
+        subprocess.run([sys.executable, "-m", "tractive.cli", "study", "run", str(study), "--out", str(good),
+                        "-j", "1", "-q"], env=env, check=True, capture_output=True, timeout=600, cwd=str(ROOT))
+    data = good.read_bytes()
+    r = {"good": good, "empty": w(d / "study" / "r_empty.parquet", b""),
+         "truncated": w(d / "study" / "r_trunc.parquet", data[: len(data) // 2]),
+         "text": w(d / "study" / "r_text.parquet", "config,mpg\n1,nan\n"),
+         "binary": w(d / "study" / "r_binary.parquet", bytes(range(256)) * 10),
+         "dir": d / "study", "devzero": Path("/dev/zero"), "missing": d / "study" / "no_such.parquet"}
+    try:
+        import pandas as pd
+        df = pd.read_parquet(good)
+        df2 = df.copy()
+        for c in df2.columns:
+            if c.endswith("_mpg"):
+                df2[c] = float("nan")
+        df2.to_parquet(d / "study" / "r_nan.parquet")
+        r["all_nan_mpg"] = d / "study" / "r_nan.parquet"
+        df.iloc[:0].to_parquet(d / "study" / "r_norows.parquet")
+        r["no_rows"] = d / "study" / "r_norows.parquet"
+        df[[df.columns[0]]].to_parquet(d / "study" / "r_onecol.parquet")
+        r["one_column"] = d / "study" / "r_onecol.parquet"
+        pd.concat([df, df]).to_parquet(d / "study" / "r_dup.parquet")
+        r["duplicate_rows"] = d / "study" / "r_dup.parquet"
+    except Exception as exc:  # noqa: BLE001 - the broken copies are extras
+        print(f"note: results variants skipped: {exc}", file=sys.stderr)
+    return r
+
+
+def make_policies(d: Path, env: dict, short: Path) -> dict[str, Path]:
+    """A real policy trained on the short cycle, and broken files in its place."""
+    good = d / "policy" / "good.npz"
+    good.parent.mkdir(parents=True, exist_ok=True)
+    if not good.exists():
+        subprocess.run([sys.executable, "-m", "tractive.cli", "policy", "train", "-v", PICKUP, "--cycles", str(short),
+                        "--out", str(good)], env=env, check=True, capture_output=True, timeout=600, cwd=str(ROOT))
+    data = good.read_bytes()
+    p = {"good": good, "empty": w(d / "policy" / "empty.npz", b""),
+         "truncated": w(d / "policy" / "trunc.npz", data[: len(data) // 2]),
+         "text": w(d / "policy" / "text.npz", "not a policy\n"),
+         "binary": w(d / "policy" / "binary.npz", bytes(range(256)) * 10),
+         "devzero": Path("/dev/zero"), "missing": d / "policy" / "no_such.npz", "dir": d / "policy"}
+    try:
+        import numpy as np
+        with np.load(good) as z:
+            arrays = {k: z[k] for k in z.files}
+        for k, a in arrays.items():
+            if a.dtype.kind == "f" and a.size:
+                bad = dict(arrays)
+                b = a.copy()
+                b.flat[0] = np.nan
+                bad[k] = b
+                np.savez(d / "policy" / f"nan_{k}.npz", **bad)
+                p[f"nan in {k}"] = d / "policy" / f"nan_{k}.npz"
+        for k in list(arrays)[:3]:
+            bad = {kk: vv for kk, vv in arrays.items() if kk != k}
+            np.savez(d / "policy" / f"no_{k}.npz", **bad)
+            p[f"without {k}"] = d / "policy" / f"no_{k}.npz"
+        if "meta" in arrays:
+            bad = dict(arrays, meta=np.frombuffer(b'{"vehicle": 1e999, "gamma": NaN}', dtype=np.uint8))
+            np.savez(d / "policy" / "meta_nan.npz", **bad)
+            p["meta NaN"] = d / "policy" / "meta_nan.npz"
+            bad = dict(arrays, meta=np.frombuffer(b"\xff\xfe not json", dtype=np.uint8))
+            np.savez(d / "policy" / "meta_bin.npz", **bad)
+            p["meta binary"] = d / "policy" / "meta_bin.npz"
+    except Exception as exc:  # noqa: BLE001
+        print(f"note: policy variants skipped: {exc}", file=sys.stderr)
+    return p
+
+
+def make_calibrations(d: Path) -> dict[str, Path]:
+    """The built-in production calibration with hostile values."""
+    from importlib import resources
+    text = (resources.files("tractive.control.library") / f"{PICKUP}-production.toml").read_text(encoding="utf-8")
+    c = {"good": w(d / "cal" / "good.toml", text)}
+    for label, new in _mutate_numbers(text, ["nan", "inf", "-1", "0", "1e308"]):
+        c[label] = w(d / "cal" / f"{len(c):03d}.toml", new)
+    first = re.search(r'^"1-2" = \[.*\]$', text, re.M)
+    if first:
+        row = first.group(0)
+        for label, rep in (("upshift nan", '"1-2" = [nan, 15, 19, 25, 35, 47]'),
+                           ("upshift short", '"1-2" = [13.9]'), ("upshift text", '"1-2" = "fast"'),
+                           ("upshift 1e308", '"1-2" = [1e308, 1e308, 1e308, 1e308, 1e308, 1e308]'),
+                           ("upshift negative", '"1-2" = [-5, -5, -5, -5, -5, -5]'),
+                           ("gear pair 1-9", row.replace('"1-2"', '"1-9"')),
+                           ("gear pair text", row.replace('"1-2"', '"low-high"'))):
+            c[label] = w(d / "cal" / f"{len(c):03d}.toml", text.replace(row, rep, 1))
+    c["pedal decreasing"] = w(d / "cal" / "pdec.toml", text.replace(
+        "pedal_pct = [0, 10, 20, 30, 40, 50, 60, 70, 80, 90, 100]", "pedal_pct = [100, 90, 80, 70, 60, 50, 40, 30, "
+                                                                    "20, 10, 0]", 1))
+    c["other vehicle"] = w(d / "cal" / "other.toml", text.replace(f'vehicle = "{PICKUP}"', 'vehicle = "etios-1.5l"'))
+    c["empty"] = w(d / "cal" / "empty.toml", "")
+    c["malformed"] = w(d / "cal" / "malformed.toml", text.replace("=", "", 3))
+    c["unknown_key"] = w(d / "cal" / "unknown.toml", text + "\n[warp]\nfactor = 9\n")
+    c["binary"] = w(d / "cal" / "binary.toml", bytes(range(256)) * 10)
+    c["devzero"] = Path("/dev/zero")
+    c["missing"] = d / "cal" / "no_such.toml"
+    return c
+
+
 # ----------------------------------------------------------------------------- cases
 def command_options(name: str, env: dict) -> tuple[list[tuple[str, str]], list[str]]:
     """(option, type) pairs and the required options, from ``tractive NAME --help``."""
@@ -430,6 +622,143 @@ def build_cases(d: Path, env: dict, only: set[str] | None) -> list[Case]:
     cases.append(Case("outputs: criteria report with planted symlink", ["criteria", "-v", PICKUP, "--report",
                                                                           str(ours)], "outputs", guard=[victim]))
     cases[-1].setup = ("symlink", ours / "criteria.csv", victim)  # type: ignore[attr-defined]
+    # the P2 hybrid path of optimize (DP over battery charge): options, battery/motor values, outputs
+    want = lambda g: not only or g in only       # noqa: E731 - build the inputs of a group only when run
+    if want("hybrid"):
+        hev_short = ["optimize", "-v", HEV, "-c", short, "--soc-step", "0.01"]
+        for opt, vals in (("--soc-step", ["nan", "inf", "-1", "0", "1e-9", "0.5", "1e308", "abc", "0.0001", "0.02"]),
+                          ("--controller", ["baseline", "xyz", "", "DP"]), ("--electric", ["off", "maybe", ""]),
+                          ("--only-gears", ["6", "1", "9"]), ("--converter", ["locked", "open"]),
+                          ("--max-shift", ["0", "6"]), ("--launch-gear", ["free", "6"]),
+                          ("--beta-percent", ["0", "1e6", "nan"]), ("--min-map-kpa", ["5", "100"]),
+                          ("--fuel-density-kg-per-l", ["nan", "0.75"]), ("--driver-filter", ["0.5", "0"])):
+            for val in vals:
+                args = list(hev_short)
+                if opt in args:
+                    args[args.index(opt) + 1] = val
+                else:
+                    args += [opt, val]
+                add("hybrid", f"optimize {HEV} {opt}={val!r}", args + ["--json"])
+        add("hybrid", "baseline controller, SOC step 1e-4", hev_short[:-1] + ["0.0001", "--controller", "baseline",
+                                                                              "--json"])
+        for k in ("all_zero", "mph300", "grade500", "gap58", "jump", "fractional_time", "subsecond", "neg_time"):
+            add("hybrid", f"optimize {HEV} cycle {k}", ["optimize", "-v", HEV, "-c", cyc[k], "--soc-step", "0.01",
+                                                        "--json"])
+        for k, p in make_hybrid_vehicles(d).items():
+            add("hybrid", f"hybrid vehicle {k}", ["optimize", "-v", p, "-c", short, "--soc-step", "0.01", "--json"])
+        rep_hev = d / "user" / "foreign_hybrid"
+        for f in ("hybrid.csv", "hybrid.png", "summary.html", "hybrid.json"):
+            w(rep_hev / f, "mine\n")
+        hguard = [mine] + sorted(rep_hev.iterdir())
+        add("hybrid", "hybrid --report foreign dir", hev_short + ["--report", rep_hev], guard=hguard)
+        add("hybrid", "hybrid --report a file", hev_short + ["--report", mine], guard=hguard)
+        add("hybrid", "hybrid --csv user's file", hev_short + ["--csv", mine], guard=hguard)
+        add("hybrid", "hybrid --csv missing dir", hev_short + ["--csv", out / "nodir" / "h.csv"])
+        add("hybrid", "hybrid --csv == cycle", hev_short + ["--csv", short], guard=[short])
+        add("hybrid", "hybrid --csv inside its report", hev_short + ["--report", out / "hrep_csv", "--csv",
+                                                                     out / "hrep_csv" / "hybrid.csv"])
+        o = fresh()
+        add("hybrid", "hybrid --csv fresh (NaN scan)", hev_short + ["--csv", o], outputs=[o])
+        hours = out / "ours_hybrid"
+        add("hybrid", "hybrid report (ours, infeasible trace)", ["optimize", "-v", HEV, "-c", cyc["mph300"],
+                                                                 "--soc-step", "0.01", "--report", hours],
+            outputs=[hours / "hybrid.csv", hours / "hybrid.json", hours / "summary.html"])
+        hvictim = w(d / "user" / "hybrid_victim.txt", "do not touch\n")
+        cases.append(Case("hybrid: hybrid report with planted symlink", hev_short + ["--report", str(hours)],
+                          "hybrid", guard=[hvictim]))
+        cases[-1].setup = ("symlink", hours / "hybrid.csv", hvictim)  # type: ignore[attr-defined]
+    # study files, results files, policies, calibrations, replayed drives
+    if want("study"):
+        studies = make_studies(d, short)
+        for k, p in studies.items():
+            o = out / f"study_{k}.parquet"
+            add("study", f"study run {k}", ["study", "run", p, "--out", o, "-j", "1", "-q", "--json"], outputs=[])
+        add("study", "study run --out == study", ["study", "run", studies["good"], "--out", studies["good"], "-j", "1",
+                                                 "-q"], guard=[studies["good"]])
+        add("study", "study run --out user's file", ["study", "run", studies["good"], "--out", mine, "-j", "1", "-q"],
+            guard=[mine])
+        add("study", "study run --out missing dir", ["study", "run", studies["good"], "--out",
+                                                     out / "nodir" / "r.parquet", "-j", "1", "-q"])
+        add("study", "study run --report foreign dir", ["study", "run", studies["good"], "--out",
+                                                        out / "study_rep.parquet", "-j", "1", "-q", "--report",
+                                                        rep_foreign], guard=guard)
+        for val in ("0", "-1", "64", "nan"):
+            add("study", f"study run -j {val}", ["study", "run", studies["good"], "--out", out / f"study_j{val}.parquet",
+                                                 "-q", "-j", val])
+        for val in ("0", "-1", "1e9", "nan"):
+            add("study", f"study run --top {val}", ["study", "run", studies["good"], "--out",
+                                                    out / f"study_top{val}.parquet", "-q", "-j", "1", "--top", val])
+        for val in ("tcp://127.0.0.1:1", "nonsense", ""):
+            add("study", f"study run --scheduler {val!r}", ["study", "run", studies["good"], "--out",
+                                                             out / f"study_s{len(val)}.parquet", "-q", "--scheduler",
+                                                             val], timeout=120)
+        add("study", "study run --dask-local 0", ["study", "run", studies["good"], "--out", out / "study_dl.parquet",
+                                                  "-q", "--dask-local", "0"])
+        results = make_results(d, env, studies["good"])
+        for k, p in results.items():
+            add("study", f"study rank {k}", ["study", "rank", p, "--json"])
+        for val in ("0", "-1", "1e9", "nan"):
+            add("study", f"study rank --top {val}", ["study", "rank", results["good"], "--top", val, "--json"])
+        add("study", "study rank --report foreign dir", ["study", "rank", results["good"], "--report", rep_foreign],
+            guard=guard)
+        add("study", "study rank --report a file", ["study", "rank", results["good"], "--report", mine], guard=guard)
+        add("study", "study rank --report == results", ["study", "rank", results["good"], "--report", results["good"]],
+            guard=[results["good"]])
+    if want("policy"):
+        for k in ("all_zero", "mph300", "gap58", "devzero", "empty", "nan", "subsecond"):
+            o = fresh(".npz")
+            add("policy", f"policy train cycle {k}", ["policy", "train", "-v", PICKUP, "--cycles", cyc[k], "--out", o,
+                                                      "--json"])
+        for opt, vals in (("--gamma", ["0", "1", "1.5", "nan", "-1", "0.999999"]),
+                          ("--penalty-g", ["0", "-1", "nan", "1e308"]), ("--beta-percent", ["-1", "nan", "1e9"]),
+                          ("--mesau-rpm", ["nan", "0", "1e6"])):
+            for val in vals:
+                add("policy", f"policy train {opt}={val}", ["policy", "train", "-v", PICKUP, "--cycles", short,
+                                                            "--out", fresh(".npz"), opt, val, "--json"])
+        add("policy", "policy train --out user's file", ["policy", "train", "-v", PICKUP, "--cycles", short, "--out",
+                                                         mine], guard=[mine])
+        add("policy", "policy train --out == cycle", ["policy", "train", "-v", PICKUP, "--cycles", short, "--out",
+                                                      short], guard=[short])
+        add("policy", "policy train --out missing dir", ["policy", "train", "-v", PICKUP, "--cycles", short, "--out",
+                                                         out / "nodir" / "p.npz"])
+        add("policy", "policy train measured drive", ["policy", "train", "-v", PICKUP, "--cycles", gen, "--out",
+                                                      fresh(".npz"), "--json"])
+        pols = make_policies(d, env, short)
+        for k, p in pols.items():
+            add("policy", f"policy run {k}", ["policy", "run", "-v", PICKUP, "--policy", p, "-c", short, "--json"])
+        add("policy", "policy run on another vehicle", ["policy", "run", "-v", "compact-i4-6at", "--policy",
+                                                        pols["good"], "-c", short, "--json"])
+        add("policy", f"policy run on the hybrid", ["policy", "run", "-v", HEV, "--policy", pols["good"], "-c", short,
+                                                    "--json"])
+        for k in ("mph300", "all_zero", "gap58", "devzero", "jump"):
+            add("policy", f"policy run cycle {k}", ["policy", "run", "-v", PICKUP, "--policy", pols["good"], "-c",
+                                                    cyc[k], "--json"])
+        o = fresh()
+        add("policy", "policy run --csv fresh", ["policy", "run", "-v", PICKUP, "--policy", pols["good"], "-c", short,
+                                                 "--csv", o], outputs=[o])
+        add("policy", "policy run --csv user's file", ["policy", "run", "-v", PICKUP, "--policy", pols["good"], "-c",
+                                                       short, "--csv", mine], guard=[mine])
+        add("policy", "policy run --csv == policy", ["policy", "run", "-v", PICKUP, "--policy", pols["good"], "-c",
+                                                     short, "--csv", pols["good"]], guard=[pols["good"]])
+    if want("calibration"):
+        for k, p in make_calibrations(d).items():
+            add("calibration", f"assess calibration {k}", ["assess", "-v", PICKUP, "--calibration", p, "-c", short,
+                                                           "--json"])
+        for k in ("mph300", "all_zero", "gap58", "devzero"):
+            add("calibration", f"assess cycle {k}", ["assess", "-v", PICKUP, "-c", cyc[k], "--json"])
+        add("calibration", "assess --report foreign dir", ["assess", "-v", PICKUP, "-c", short, "--report",
+                                                           rep_foreign], guard=guard)
+        add("calibration", "assess on the hybrid", ["assess", "-v", HEV, "-c", short, "--json"])
+    if want("replay"):
+        for k, p in meas.items():
+            if any(s in k for s in ("=nan", "=1e6", "=-1", "good", "header", "row", "gap", "two_speeds", "binary",
+                                    "devzero", "empty", "reversed")):
+                v = "etios-1.5l" if k.startswith("obd") else PICKUP
+                add("replay", f"replay data {k}", ["replay", "-v", v, "-d", p, "--json"])
+        for k, p in maps.items():
+            add("replay", f"replay mapping {k}", ["replay", "-v", PICKUP, "-d", gen, "--columns", p, "--json"])
+        add("replay", "replay --report foreign dir", ["replay", "-v", PICKUP, "-d", gen, "--report", rep_foreign],
+            guard=guard)
     # option fuzz over every registered command (new commands included)
     base = {
         "demand": ["-v", PICKUP, "-c", short], "optimize": ["-v", PICKUP, "-c", short],
@@ -443,11 +772,19 @@ def build_cases(d: Path, env: dict, only: set[str] | None) -> list[Case]:
         "assess": ["-v", PICKUP, "-c", short], "replay": ["-v", PICKUP, "-d", gen],
         "pareto": ["-v", PICKUP, "-c", short, "--weights", "0,1"],
         "policy train": ["-v", PICKUP, "--cycles", short], "study list": [],
+        "policy run": ["-v", PICKUP, "--policy", d / "policy" / "good.npz", "-c", short],
+        "study run": [d / "study" / "good.toml", "-j", "1", "-q"], "study rank": [d / "study" / "results.parquet"],
     }
     fill = {"--vehicle": PICKUP, "--cycle": str(short), "--cycles": str(short), "--data": str(gen),
             "--testcar": str(tc["good"])}
-    groups = {"epa": ["epa predict", "epa compare"], "policy": ["policy train"], "study": ["study list"]}
+    groups = {"epa": ["epa predict", "epa compare"], "policy": ["policy train", "policy run"],
+              "study": ["study list", "study run", "study rank"]}
     names = [c for c in COMMANDS if c not in groups] + [n for c in COMMANDS for n in groups.get(c, [])]
+    if not only or "fuzz" in only or "study" in only or "policy" in only:   # fuzz of run/rank needs real files
+        if not (d / "study" / "results.parquet").exists():
+            make_results(d, env, make_studies(d, short)["good"])
+        if not (d / "policy" / "good.npz").exists():
+            make_policies(d, env, short)
     for name in names:
         if only and "fuzz" not in only and name.split()[0] not in only:
             continue
@@ -480,8 +817,8 @@ def build_cases(d: Path, env: dict, only: set[str] | None) -> list[Case]:
                     args[i + 1] = val
                 else:
                     args += [opt, val]
-                if name in ("energy-generate", "epa predict", "policy train") and "--out" not in args:
-                    o = fresh()
+                if name in ("energy-generate", "epa predict", "policy train", "study run") and "--out" not in args:
+                    o = fresh(".parquet" if name == "study run" else ".npz" if name == "policy train" else ".csv")
                     args += ["--out", str(o)]
                 add("fuzz", f"{name} {opt}={val[:40]!r}", args, guard=[mine])
     return cases
@@ -635,6 +972,7 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--timeout", type=float, default=240.0)
     ap.add_argument("--only", default="", help="comma-separated groups (optimize, vehicle, energy, epa, outputs, "
+                                               "hybrid, study, policy, calibration, replay, "
                                                "fuzz, ... or a command name)")
     ap.add_argument("--keep", default=None, help="scratch directory to use and keep")
     ap.add_argument("--kill-trials", type=int, default=3)
@@ -661,7 +999,7 @@ def main(argv=None) -> int:
             keep.update(idx[:8])
         rest = [i for i in range(len(cases)) if i not in keep]
         keep.update(rng.sample(rest, max(0, a.max - len(keep))))
-        keep.update(i for i, c in enumerate(cases) if "criteria report" in c.name)
+        keep.update(i for i, c in enumerate(cases) if "report (ours" in c.name or "planted symlink" in c.name)
         cases = [c for i, c in enumerate(cases) if i in keep]
     if a.list:
         for c in cases:
@@ -672,7 +1010,7 @@ def main(argv=None) -> int:
     t0 = time.time()
     outcomes: list[Outcome] = []
     # the symlink case must follow the run that creates the report directory
-    seq = [c for c in cases if c.group == "outputs" and "criteria report" in c.name]
+    seq = [c for c in cases if "report (ours" in c.name or "planted symlink" in c.name]
     par = [c for c in cases if c not in seq]
     with ThreadPoolExecutor(max_workers=max(1, a.jobs)) as ex:
         for i, o in enumerate(ex.map(lambda c: run_case(c, env, a.timeout), par), start=1):

@@ -178,6 +178,10 @@ def optimize_cmd(
     if beta_percent is None and beta_constant is None:
         beta_percent = 50.0
     output_file(csv, "csv", inputs=[p for p in (vehicle, cycle) if Path(p).exists()])
+    if electric not in ("on", "off"):
+        raise InputError(f"--electric must be on or off, found {electric!r}", field="electric")
+    from .hybrid_run import check_options
+    check_options(soc_step, controller)           # hybrid options, before any work
     launch = None if launch_gear.strip().lower() == "free" else _launch_gear(launch_gear)
     rules = Rules(beta_percent=beta_percent, beta_constant=beta_constant, mesau_rpm=mesau_rpm,
                   lock_gears=_gears(lock_gears, "lock-gears"), slip_gears=_gears(slip_gears, "slip-gears"),
@@ -188,17 +192,19 @@ def optimize_cmd(
     rules.validated(99)                           # ranges of the numbers before any work
     veh = api.as_vehicle(vehicle)
     rules.validated(veh.n_gears)
+    hybrid = veh.electric is not None and electric == "on"
     if report is not None:
         from ..report.output import prepare_report_dir
         from ..report.plots import SOLUTION_FILES
-        prepare_report_dir(report, SOLUTION_FILES)
+        from .hybrid_run import HYBRID_FILES, check_csv_vs_report
+        if hybrid:
+            check_csv_vs_report(csv, report)
+        prepare_report_dir(report, HYBRID_FILES if hybrid else SOLUTION_FILES)
     from ..optimize.rules import gearbox_rules
     rules = gearbox_rules(rules, veh.gearbox, beta_given=beta_given)   # CVT ratio grid (issue 14)
     table = api.state_table(veh, cycle, min_map_kpa=min_map_kpa, decel_fuel_cutoff=dfco,
                             driver_filter_constant=driver_filter, engine_braking_feedback=not no_eb_feedback)
-    if electric not in ("on", "off"):
-        raise InputError(f"--electric must be on or off, found {electric!r}", field="electric")
-    if veh.electric is not None and electric == "on":
+    if hybrid:
         from .hybrid_run import run_hybrid
         return run_hybrid(veh, table, rules, Fuel(fuel_density, fuel_lhv), soc_step, controller, json_out, report,
                           csv, t0)

@@ -504,6 +504,7 @@ def _common(table, vehicle, rules, options):
     e_level = dz * b.capacity_c * float(b.ocv_v.max())
     p_lim = max(b.max_discharge_w, b.max_charge_w)
     dmax = int(math.ceil(p_lim * float(dt_pos.max() if dt_pos.size else 1.0) / e_level)) + 1
+    dmax = min(dmax, n_lv)        # a move beyond the grid never lands on it (a tiny battery: no 10^7 loop)
     args = (n_lv, z0, dz, dmax, b.capacity_c, b.soc_axis, b.ocv_v, b.resistance_ohm, b.max_discharge_w,
             b.max_charge_w, data.dt, data.tau_req, data.tau_ct, data.tau_max, data.ftab, data.tm_lo, data.tm_hi,
             data.ptab, data.blend_lo, data.on_pen, data.off_pen, data.pt_off)
@@ -512,11 +513,18 @@ def _common(table, vehicle, rules, options):
     return r, data, args, tail
 
 
-def _solution(table, vehicle, out, controller, fuel, t0, dz):
+def _solution(table, vehicle, out, controller, fuel, t0, dz, data=None):
     import time
     path, soc, fuel_g, tm, pt, te, infeas = out
     n_s = table.n_states
     on = path >= n_s
+    if data is not None:
+        # a step is also infeasible when the state taken breaks a rule (engine over its speed,
+        # below idle, a restricted gear): the forward pass takes it only when nothing else was left
+        k = np.arange(path.size)
+        s = path % n_s
+        broken = np.where(on, data.on_pen[k, s] > 0.0, data.off_pen[k, s] >= HARD_PENALTY_G)
+        infeas = np.asarray(infeas, bool) | broken
     starts = int(np.count_nonzero(on[1:] & ~on[:-1]))
     fuel_g = fuel_g.copy()
     fuel_g += 0.0
@@ -540,7 +548,7 @@ def solve_hybrid(table, vehicle, rules: Rules | None = None, options: HybridOpti
     forced = -np.ones(n_t, np.int64)
     out = hybrid_forward(jall, float(vehicle.electric.soc_initial), *args[:21], data.pt_off, data.tm_off, *tail,
                          forced, np.zeros(n_t))
-    return _solution(table, vehicle, out, "dp", fuel, t0, args[2])
+    return _solution(table, vehicle, out, "dp", fuel, t0, args[2], data)
 
 
 def baseline_states(table, vehicle, data: HybridData, gear_path: np.ndarray, ev_power_w: float = 6000.0,
@@ -593,7 +601,7 @@ def solve_baseline(table, vehicle, gear_path, rules: Rules | None = None, option
         z = float(o[1][-1])
     cat = (np.concatenate([o[0] for o in outs]), np.r_[hy.soc_initial, [o[1][-1] for o in outs]],
            *(np.concatenate([o[i] for o in outs]) for i in range(2, 7)))
-    return _solution(table, vehicle, cat, "baseline", fuel, t0, args[2])
+    return _solution(table, vehicle, cat, "baseline", fuel, t0, args[2], data)
 
 
 def energy_books(sol: HybridSolution) -> dict:
