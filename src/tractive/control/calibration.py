@@ -537,23 +537,13 @@ def _q(s: str) -> str:
 
 def write_calibration(cal: Calibration, path: str | Path) -> Path:
     """Write ``cal`` to ``path`` atomically (temporary file, then rename); never overwrites."""
-    import os
-    import tempfile
+    from ..report.output import write_text
     p = Path(path)
     if p.exists():
         raise InputError("output file exists; choose another name or remove it first", file=str(p))
     text = to_toml(cal)
     parse_calibration(text, str(p))           # what we write must load back
-    fd, tmp = tempfile.mkstemp(prefix=".tractive-", suffix=".toml", dir=p.parent if str(p.parent) else ".")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        if p.exists():
-            raise InputError("output file exists; choose another name or remove it first", file=str(p))
-        os.replace(tmp, p)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    write_text(p, text, exclusive=True)
     return p
 
 

@@ -24,8 +24,6 @@ present operating point instead of the nearest grid node.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -233,20 +231,9 @@ class Policy:
                   "meta": np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)}
         if self.node_counts is not None:
             arrays["node_counts"] = self.node_counts
-        d = p.parent if str(p.parent) else Path(".")
-        try:
-            fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", dir=d)
-        except OSError as exc:
-            raise InputError(f"cannot write policy: {exc.strerror}", file=str(p)) from None
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez_compressed(fh, **arrays)
-            if p.exists():
-                raise InputError("output file exists; choose another name or remove it first", file=str(p))
-            os.replace(tmp, p)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+        from ..report.output import atomic_write
+        with atomic_write(p, "wb", exclusive=True) as fh:
+            np.savez_compressed(fh, **arrays)
         return p
 
     @classmethod

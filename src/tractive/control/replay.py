@@ -154,7 +154,7 @@ def replay(vehicle, m: Measurement, options: DemandOptions | None = None) -> Rep
     sim = _path_consistent_fuel(vehicle, m, table, path, sim_table, cyl)
     if neutral.any():
         notes.append(f"{int(neutral.sum())} moving samples in neutral: replayed in the last engaged gear")
-    return ReplayResult(table, m, path, w, sim, np.asarray(meas, float), source, int(neutral.sum()), _dedupe(notes),
+    return ReplayResult(table, m, path, w, sim, np.asarray(meas, float), source, int(neutral.sum()), list(dict.fromkeys(notes)),
                         fuel_spec.density_kg_per_l, sim_table)
 
 
@@ -181,15 +181,6 @@ def _path_consistent_fuel(vehicle, m: Measurement, table: StateTable, path: np.n
     own = replace(m, engine_speed_rpm=n_e, channels=ch)
     fuel_map = analyse(vehicle, own, AnalysisOptions()).frame["fuel_map_g_per_s"].to_numpy()
     return np.where(change & np.isfinite(fuel_map), fuel_map, sim_table)
-
-
-def _dedupe(items):
-    seen, out = set(), []
-    for x in items:
-        if x not in seen:
-            seen.add(x)
-            out.append(x)
-    return out
 
 
 def plot_replay(res: ReplayResult, path) -> None:

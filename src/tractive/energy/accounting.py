@@ -284,7 +284,7 @@ def analyse(vehicle, m: Measurement, options: AnalysisOptions | None = None) -> 
     dist = float(np.sum(st.mean(m.speed_mps) * w))
     res = EnergyResult(vehicle_name=vehicle.name, source=m.source, frame=frame, totals_mj=totals, distance_m=dist,
                        duration_s=float(np.sum(w)), fuel_g=float(np.sum(fuel_g * w)), fuel_source=source,
-                       notes=_dedupe(notes), gaps=list(m.gaps), options=opt, fuel_spec=fuel)
+                       notes=list(dict.fromkeys(notes)), gaps=list(m.gaps), options=opt, fuel_spec=fuel)
     res.context = {"vehicle": vehicle, "state": st, "acc_inputs": acc_in, "fuel_g_per_s": fuel_g, "eta_c": eta,
                    "channels": m.channels, "weight_s": w, "measurement": m}
     return res
@@ -298,13 +298,4 @@ def _model_notes(vehicle) -> list[str]:
         out.append("no cda_m2 in the vehicle file: aero drag is the coastdown C v^2 term")
     if not any(k.startswith("rr_") for k in raw):
         out.append("tire rolling-resistance coefficients (eq. 2-26) are the schema defaults")
-    return out
-
-
-def _dedupe(items):
-    seen, out = set(), []
-    for x in items:
-        if x not in seen:
-            seen.add(x)
-            out.append(x)
     return out
