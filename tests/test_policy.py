@@ -75,7 +75,7 @@ def _walk_rules(table, rules, path):
         edges = dict(g.successors(int(path[k - 1])))
         if int(path[k]) not in edges:
             bad.append((k, "transition not in the graph"))
-        elif edges[int(path[k])] & UPSHIFT and table.engine_speed_rpm[k, path[k]] < r.mesau_rpm:
+        elif edges[int(path[k])] & UPSHIFT and table.mesau_check_rpm[k, path[k]] < r.mesau_rpm:
             bad.append((k, "upshift below MESAU"))
     return bad
 
@@ -92,6 +92,21 @@ def test_policy_respects_every_rule(trained, pickup, cycle):
     k = int(np.flatnonzero(table.states.gear[broken] >= 3)[0])
     broken[k] = table.states.index(1, "open")
     assert _walk_rules(table, pol.rules_obj(), broken)
+
+
+def test_dct_policy_checks_mesau_on_the_clutch_speed():
+    """A DCT's MESAU is checked on the clutch (gearbox input) speed, as the DP does (7.4.2.2):
+    during the overlap slip after an upshift the engine still runs above the clutch."""
+    from tractive.control.policy import train_policy
+    dct = api.as_vehicle("coupe-i4-dct6")
+    rules = api.default_rules()
+    pol = train_policy(dct, estimate_chain([load_trace("udds")]), rules)
+    table = api.state_table(dct, "cr-city")
+    assert table.mesau_speed_rpm is not None
+    assert np.any(table.mesau_check_rpm < table.engine_speed_rpm - 50.0)   # the two speeds do differ
+    run = run_policy(table, pol)
+    assert run.stuck_steps == 0
+    assert _walk_rules(table, pol.rules_obj(), run.solution.path) == []
 
 
 def test_policy_on_held_out_cycle_is_near_the_dp_and_beats_the_schedule(trained, pickup):

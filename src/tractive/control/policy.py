@@ -61,7 +61,7 @@ def node_cycle(chain: DriverChain):
 
 
 def node_costs(table: StateTable, rules: Rules, penalty_g: float):
-    """Stage cost, fuel, engine speed and allowed mask at every node (odd rows of the pair table).
+    """Stage cost, fuel, the MESAU speed (a DCT's clutch speed) and allowed mask at every node (odd rows of the pair table).
 
     A state that cannot follow the node's demand costs ``penalty_g`` more than one that can;
     where no state can (a demand beyond the vehicle), none is penalised: that is the
@@ -74,7 +74,7 @@ def node_costs(table: StateTable, rules: Rules, penalty_g: float):
     soft = np.where(bad & some_ok, penalty_g, 0.0)
     odd = slice(1, None, 2)
     return (np.ascontiguousarray((fuel_g + soft)[odd]), np.ascontiguousarray(fuel_g[odd]),
-            np.ascontiguousarray(table.engine_speed_rpm[odd]), np.ascontiguousarray(~hard[odd]))
+            np.ascontiguousarray(table.mesau_check_rpm[odd]), np.ascontiguousarray(~hard[odd]))
 
 
 @njit(cache=True)
@@ -310,7 +310,7 @@ def kernel_inputs(table: StateTable, policy: Policy):
     accel[1:] = np.diff(table.speed_mps) / np.maximum(table.dt_s[1:], 1e-9)
     graph = compile_graph(table.states, r)
     vs, acc = policy.speed_nodes_mps, policy.accel_nodes_mps2
-    args = (np.ascontiguousarray(cost), np.ascontiguousarray(fuel_g), np.ascontiguousarray(table.engine_speed_rpm),
+    args = (np.ascontiguousarray(cost), np.ascontiguousarray(fuel_g), np.ascontiguousarray(table.mesau_check_rpm),
             np.ascontiguousarray(~hard), np.ascontiguousarray(table.speed_mps, dtype=float), accel,
             np.ascontiguousarray(policy.W), float(vs[0]), float(vs[1] - vs[0]), float(acc[0]),
             float(acc[1] - acc[0]), graph.ptr, graph.succ, graph.flags, r.beta_grams, r.beta_fraction,

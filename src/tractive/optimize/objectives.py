@@ -224,7 +224,7 @@ def solve_weighted(table: StateTable, rules: Rules, amounts: dict[str, np.ndarra
         combined = combined + TIE_BREAK * amounts["fuel"]     # ties (e.g. zero deficit) go to less fuel
     cost = combined + np.where(reason != OK, r.infeasible_penalty_g, 0.0) + np.where(hard, HARD_PENALTY_G, 0.0)
     cost = np.ascontiguousarray(cost)
-    rpm = table.engine_speed_rpm if table.mesau_speed_rpm is None else table.mesau_speed_rpm
+    rpm = table.mesau_check_rpm
     objective, path = solve_arrays(cost, np.ascontiguousarray(combined), rpm, graph,
                                    r.beta_grams, r.beta_fraction, r.mesau_rpm, entry_conditions(table, r, reason))
     chosen = cost[np.arange(path.size), path]

@@ -188,7 +188,7 @@ def solve(table: StateTable, rules: Rules | None = None, fuel: Fuel | None = Non
     r = (rules or Rules()).resolved(table)
     graph = compile_graph(table.states, r)
     cost, fuel_g, reason = step_costs(table, r)
-    rpm = table.engine_speed_rpm if table.mesau_speed_rpm is None else table.mesau_speed_rpm
+    rpm = table.mesau_check_rpm
     objective, path = solve_arrays(cost, fuel_g, rpm, graph, r.beta_grams, r.beta_fraction,
                                    r.mesau_rpm, entry_conditions(table, r, reason))
     chosen = cost[np.arange(path.size), path]

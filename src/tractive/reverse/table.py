@@ -87,6 +87,11 @@ class StateTable:
         return self.states.n_states
 
     @property
+    def mesau_check_rpm(self) -> np.ndarray:
+        """(T, S) the speed MESAU is checked on: a DCT's clutch speed, otherwise engine speed."""
+        return self.engine_speed_rpm if self.mesau_speed_rpm is None else self.mesau_speed_rpm
+
+    @property
     def feasible(self) -> np.ndarray:
         return self.reason == OK
 
