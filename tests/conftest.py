@@ -101,3 +101,14 @@ def shared_path(*parts) -> Path:
     if not p.exists():
         pytest.skip(f"reference data {p} not present (../shared is absent in this checkout)")
     return p
+
+
+def epa_record(**over):
+    """A plausible EPA test-car record (a 2.0 L 8-speed sedan); ``over`` replaces fields."""
+    from tractive.epa.testcar import TestCarRecord
+    base = dict(vehicle_id="X", config=0, csv_row=2, make="Acme", model="Sedan", vehicle_type="Car",
+                displacement_l=2.0, rated_hp=190.0, cylinders=4.0, transmission="Automatic", gears=8.0,
+                drive="F", etw_lb=3500.0, axle_ratio=3.2, nv_ratio=24.0, a_lbf=30.0, b_lbf_per_mph=0.1,
+                c_lbf_per_mph2=0.02)
+    base.update(over)
+    return TestCarRecord(**base)

@@ -20,10 +20,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import epa_record
 from tractive.epa import builder
 from tractive.epa.builder import Assumptions, build_testcar_vehicle, rules_for, vehicle_dict
 from tractive.epa.predict import COLUMNS, predict_record
-from tractive.epa.testcar import TestCarRecord, configurations, read_testcar, warm_udds_mpg
+from tractive.epa.testcar import configurations, read_testcar, warm_udds_mpg
 from tractive.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -133,13 +134,7 @@ def test_missing_columns_and_not_a_csv(tmp_path):
 
 
 # ----------------------------------------------------------------------------- builder
-def record(**over) -> TestCarRecord:
-    base = dict(vehicle_id="X", config=0, csv_row=2, make="Acme", model="Sedan", vehicle_type="Car",
-                displacement_l=2.0, rated_hp=190.0, cylinders=4.0, transmission="Automatic", gears=8.0,
-                drive="F", etw_lb=3500.0, axle_ratio=3.2, nv_ratio=24.0, a_lbf=30.0, b_lbf_per_mph=0.1,
-                c_lbf_per_mph2=0.02)
-    base.update(over)
-    return TestCarRecord(**base)
+record = epa_record
 
 
 def test_nv_ratio_sets_tire_size_and_top_gear_speed():

@@ -15,13 +15,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import assert_one_line_error, run_cli
+from conftest import assert_one_line_error, epa_record, run_cli
 from tractive.epa import builder, crossval
 from tractive.epa.builder import (CALIBRATED, Assumptions, build_testcar_vehicle, manual_gear_limit,
                                   setting_value, traction_axle_fraction)
 from tractive.epa.compare import PERF_CONVENTIONS, PUBLISHED_0_60, performance_comparison, read_published
 from tractive.epa.predict import ROLLOUT_FT, is_ok, predict_record
-from tractive.epa.testcar import TestCarRecord, configurations, read_testcar
+from tractive.epa.testcar import configurations, read_testcar
 from tractive.forward import run_wot
 from tractive.forward.layout import C_RATIO, C_TRACTION
 from tractive.forward.result import FT
@@ -33,13 +33,7 @@ needs_epa = pytest.mark.skipif(not CALIBRATION.exists(),
                                reason=f"EPA Test Car List not found at {CALIBRATION} (shared data absent)")
 
 
-def record(**over) -> TestCarRecord:
-    base = dict(vehicle_id="X", config=0, csv_row=2, make="Acme", model="Sedan", vehicle_type="Car",
-                displacement_l=2.0, rated_hp=190.0, cylinders=4.0, transmission="Automatic", gears=8.0,
-                drive="F", etw_lb=3500.0, axle_ratio=3.2, nv_ratio=24.0, a_lbf=30.0, b_lbf_per_mph=0.1,
-                c_lbf_per_mph2=0.02)
-    base.update(over)
-    return TestCarRecord(**base)
+record = epa_record
 
 
 # ---------------------------------------------------------------- performance columns
