@@ -154,7 +154,7 @@ def test_step_limit_can_be_raised(tmp_path):
 
 
 @pytest.mark.parametrize("args", [
-    ("optimize", "-v", PICKUP, "-c", "/dev/zero.csv"),
+    ("schedule", "-v", PICKUP, "--cycles", "/dev/zero"),
     ("optimize", "-v", PICKUP, "-c", "/dev/zero"),
     ("energy", "-v", PICKUP, "-d", "/dev/zero"),
     ("energy", "-v", PICKUP, "-d", "{gen}", "--columns", "/dev/zero"),
@@ -293,6 +293,8 @@ def test_cycle_gap_is_not_interpolated(tmp_path):
 
 
 def test_coarse_cycle_definition_is_still_accepted(tmp_path):
+    # not a regression test (6d6208f accepted it too): the gap check must not refuse a cycle
+    # defined by a few points 60 s apart, which is resampled, not a log with a hole
     f = cycle_csv(tmp_path / "c.csv", [(0, 0), (60, 30), (120, 0)])
     p = run_cli("demand", "-v", PICKUP, "-c", f, "--json")
     assert p.returncode == 0, p.stderr
@@ -441,6 +443,8 @@ def test_criteria_json_is_valid_and_has_a_status():
     ("pedal", "-v", PICKUP, "--speeds", "60,150,190", "--json"),
 ])
 def test_extreme_inputs_still_give_valid_json(args):
+    # not a regression test: 6d6208f gave valid JSON (null for speeds not reached) here too;
+    # a guard that these stay valid JSON through the validation layer
     p = run_cli(*args)
     assert p.returncode == 0, p.stderr
     strict_json(p.stdout)
@@ -463,7 +467,30 @@ def test_symlink_in_a_report_directory_is_not_followed(tmp_path):
     assert victim.read_text() == "mine"
 
 
+def test_failed_write_keeps_the_previous_report(tmp_path):
+    # the disk refuses the write half-way (a file-size limit stands in for a full disk): the
+    # report of the previous run stays whole and the run ends with one line (6d6208f left a
+    # 2,000-byte criteria.png and a traceback)
+    import resource
+    rep = tmp_path / "rep"
+    assert run_cli("criteria", "-v", PICKUP, "--report", rep).returncode == 0
+    before = {p.name: p.read_bytes() for p in rep.iterdir()}
+    assert len(before["criteria.png"]) > 2000
+
+    def small_files():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (2000, 2000))
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    p = subprocess.run([sys.executable, "-m", "tractive.cli", "criteria", "-v", PICKUP, "--report", str(rep)],
+                       env=env, capture_output=True, text=True, preexec_fn=small_files, timeout=300)
+    assert p.returncode == 1 and "Traceback" not in p.stderr, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cannot write output" in lines[0] and "previous file is kept" in lines[0], p.stderr
+    assert {q.name: q.read_bytes() for q in rep.iterdir()} == before
+
+
 def test_atomic_write_keeps_the_old_file_on_failure(tmp_path):
+    # unit test of the helper (not a regression test: 6d6208f had no such helper)
     from tractive.report.output import write_text
     f = write(tmp_path / "a.txt", "old")
 
@@ -515,13 +542,34 @@ def _testcar(tmp_path, n=2, name="tc.csv", **over):
 
 
 def test_second_run_on_the_same_output_is_refused(tmp_path):
-    from tractive.report.output import output_lock
-    tc = _testcar(tmp_path, 1)
+    # two real runs on one --out: the second, started while the first works, is refused and the
+    # first finishes with each configuration once (on 6d6208f both ran and rows were doubled)
+    n = 12
+    tc = _testcar(tmp_path, n)
     out = tmp_path / "p.csv"
-    with output_lock(out):
-        p = run_cli("epa", "predict", "--testcar", tc, "--out", out, "-q", "-j", "1")
-    assert_one_line_error(p, "another tractive run")
-    assert not out.exists()
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    first = subprocess.Popen([sys.executable, "-m", "tractive.cli", "epa", "predict", "--testcar", str(tc), "--out",
+                              str(out), "-q", "-j", "1"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             text=True)
+    try:
+        t0 = time.time()
+        while not out.exists() and first.poll() is None and time.time() - t0 < 120:
+            time.sleep(0.05)
+        first.send_signal(signal.SIGSTOP)            # hold the first run mid-way, whatever the machine's speed
+        assert first.poll() is None, "the first run ended before the second could start"
+        try:
+            second = run_cli("epa", "predict", "--testcar", tc, "--out", out, "-q", "-j", "1")
+        finally:
+            first.send_signal(signal.SIGCONT)
+        _, err = first.communicate(timeout=600)
+    finally:
+        if first.poll() is None:
+            first.kill()
+    assert_one_line_error(second, "another tractive run")
+    assert first.returncode == 0, err
+    with open(out, newline="", encoding="utf-8-sig") as fh:
+        keys = [(r[0], r[1]) for r in list(csv.reader(fh))[1:]]
+    assert sorted(keys) == sorted(set(keys)) and len(keys) == n
 
 
 def test_resume_refuses_other_inputs_or_options(tmp_path):
@@ -617,3 +665,98 @@ def test_empty_output_name_is_an_input_error():
 
 def test_over_long_file_name_is_one_line():
     assert_one_line_error(run_cli("demand", "-v", "x" * 400, "-c", "udds"), "File name too long")
+
+
+# ----------------------------------------------------------------------------- hybrid optimize output
+# The P2 hybrid path (cli/hybrid_run.py) came after 6d6208f: these fail on main before the
+# hybrid's output went through the validation layer (dd099b7) and pass after.
+HEV = "crossover-hev-p2"
+
+
+def _steady(tmp_path, mph, n=30, name="steady.csv"):
+    return cycle_csv(tmp_path / name, [(t, mph) for t in range(n + 1)])
+
+
+def _hev_file(tmp_path, old, new, name="hev.toml"):
+    from importlib import resources
+    text = (resources.files("tractive.vehicle.library") / f"{HEV}.toml").read_text(encoding="utf-8")
+    assert old in text, old
+    return write(tmp_path / name, text.replace(old, new, 1))
+
+
+def test_hybrid_trace_it_cannot_follow_is_infeasible(tmp_path):
+    # steady 200 mph: above the engine's speed in every gear; main said "ok", 0 infeasible steps
+    f = _steady(tmp_path, 200)
+    hev = strict_json(run_cli("optimize", "-v", HEV, "-c", f, "--soc-step", "0.01", "--json").stdout)
+    conv = strict_json(run_cli("optimize", "-v", HEV, "-c", f, "--electric", "off", "--json").stdout)
+    assert conv["status"] == "infeasible" and conv["infeasible_steps"] == conv["steps"]
+    assert hev["status"] == "infeasible"
+    assert hev["infeasible_steps"] == hev["steps"] == conv["steps"]
+    p = run_cli("optimize", "-v", HEV, "-c", f, "--soc-step", "0.01")
+    assert p.returncode == 0 and "INFEASIBLE" in p.stdout and f"{hev['steps']} of {hev['steps']} steps" in p.stdout
+
+
+def test_hybrid_report_does_not_overwrite_a_users_files(tmp_path):
+    rep = tmp_path / "mine"
+    rep.mkdir()
+    mine = write(rep / "hybrid.csv", "my data\n")
+    p = run_cli("optimize", "-v", HEV, "-c", _steady(tmp_path, 30), "--soc-step", "0.01", "--report", rep)
+    assert_one_line_error(p, "would overwrite hybrid.csv")
+    assert mine.read_text() == "my data\n" and sorted(q.name for q in rep.iterdir()) == ["hybrid.csv"]
+
+
+def test_hybrid_report_replaces_a_planted_symlink(tmp_path):
+    rep = tmp_path / "rep"
+    f = _steady(tmp_path, 30)
+    assert run_cli("optimize", "-v", HEV, "-c", f, "--soc-step", "0.01", "--report", rep).returncode == 0
+    assert {"hybrid.csv", "hybrid.png", "hybrid.json", "summary.html"} <= {q.name for q in rep.iterdir()}
+    victim = write(tmp_path / "precious.txt", "mine")
+    for name in ("hybrid.csv", "summary.html"):
+        (rep / name).unlink()
+        (rep / name).symlink_to(victim)
+    assert run_cli("optimize", "-v", HEV, "-c", f, "--soc-step", "0.01", "--report", rep).returncode == 0
+    assert victim.read_text() == "mine"
+    assert not (rep / "hybrid.csv").is_symlink() and (rep / "hybrid.csv").read_text().startswith("time_s,")
+    assert strict_json((rep / "hybrid.json").read_text())["status"] == "ok"
+
+
+def test_hybrid_options_are_checked_before_the_cycle_is_read(tmp_path):
+    # main read and resampled the cycle (the step limit tripped first) before looking at --controller
+    env = dict(os.environ, TRACTIVE_MAX_STEPS="10")
+    f = _steady(tmp_path, 30)
+    for opt, val in (("--controller", "xyz"), ("--soc-step", "nan"), ("--electric", "maybe")):
+        p = subprocess.run([sys.executable, "-m", "tractive.cli", "optimize", "-v", HEV, "-c", str(f), opt, val],
+                           capture_output=True, text=True, timeout=300,
+                           env=dict(env, PYTHONPATH=str(ROOT / "src")))
+        assert_one_line_error(p, opt.strip("-"))
+
+
+def test_hybrid_csv_inside_its_own_report_is_refused(tmp_path):
+    rep = tmp_path / "rep"
+    p = run_cli("optimize", "-v", HEV, "-c", _steady(tmp_path, 30), "--soc-step", "0.01", "--report", rep,
+                "--csv", rep / "hybrid.csv")
+    assert_one_line_error(p, "hybrid.csv")
+
+
+def test_hybrid_json_has_no_nan_when_the_result_is_not_finite(tmp_path):
+    # a non-finite summary value (here the mpg, forced) is null in the JSON, never NaN
+    code = ("import sys; import tractive.optimize.hybrid as h; "
+            "h.HybridSolution.mpg = property(lambda self: float('nan')); "
+            "from tractive.cli import main; sys.exit(main(sys.argv[1:]))")
+    p = subprocess.run([sys.executable, "-c", code, "optimize", "-v", HEV, "-c", str(_steady(tmp_path, 30)),
+                        "--soc-step", "0.01", "--json"], capture_output=True, text=True, timeout=300,
+                       env=dict(os.environ, PYTHONPATH=str(ROOT / "src")))
+    assert p.returncode == 0, p.stderr
+    out = strict_json(p.stdout)
+    assert out["mpg"] is None and out["status"] == "ok"
+
+
+@pytest.mark.parametrize("old,new,needle", [
+    ("capacity_ah = 6.0", "capacity_ah = 1e-6", "capacity_ah"),          # main: a 10^7-move loop (hung)
+    ("max_discharge_kw = 45", "max_discharge_kw = 1e308", "max_discharge_kw"),   # main: OverflowError
+    ("[0.550, 0.681, 0.754, 0.780, 0.792, 0.798, 0.799, 0.798]", "[0.550, 0.681]", "efficiency"),  # ValueError
+])
+def test_hybrid_battery_and_motor_values_are_checked(tmp_path, old, new, needle):
+    f = _hev_file(tmp_path, old, new)
+    assert_one_line_error(run_cli("optimize", "-v", f, "-c", _steady(tmp_path, 30), "--soc-step", "0.01",
+                                  timeout=120), needle)

@@ -267,3 +267,28 @@ def finite_or_none(x, digits: int | None = None):
     if not math.isfinite(v):
         return None
     return round(v, digits) if digits is not None else v
+
+
+def pct_change(value, reference, digits: int = 2):
+    """``100 (value / reference - 1)`` rounded, or None when either is not finite or the reference is 0."""
+    v, r = finite_or_none(value), finite_or_none(reference)
+    if v is None or r is None or r == 0:
+        return None
+    return finite_or_none(100.0 * (v / r - 1.0), digits)
+
+
+def loads_toml(text: str, source: str | None = None) -> dict:
+    """Parse TOML text; a syntax error is InputError ``SOURCE, line N: malformed TOML: ...``
+    (one parser for vehicle, calibration and study files)."""
+    import tomllib
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        msg = str(exc)
+        line = None
+        if "(at line" in msg:
+            try:
+                line = int(msg.split("(at line")[1].split(",")[0])
+            except ValueError:
+                line = None
+        raise InputError(f"malformed TOML: {msg.split(' (at line')[0]}", file=source, row=line, kind="line") from None

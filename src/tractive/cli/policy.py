@@ -84,8 +84,9 @@ def run_cmd(
     from .. import api
     from ..control.policy import Policy, run_policy, steps_per_second
     from ..report.output import safe_output_file
+    from ..validate import pct_change
     if csv is not None:
-        safe_output_file(csv)
+        safe_output_file(csv, inputs=[p for p in (policy, vehicle, cycle) if Path(p).exists()])
     pol = Policy.load(policy)
     veh = api.as_vehicle(vehicle)
     table = api.state_table(veh, cycle)
@@ -100,8 +101,8 @@ def run_cmd(
     out = {"vehicle": veh.name, "cycle": table.cycle_name, "policy": str(policy), "trained_on": pol.sources,
            "mpg": round(sol.mpg, 3), "fuel_g": round(sol.fuel_g, 2), "objective_g": round(sol.objective_g, 2),
            "dp_mpg": round(dp.mpg, 3), "dp_fuel_g": round(dp.fuel_g, 2), "dp_objective_g": round(dp.objective_g, 2),
-           "gap_pct": round(100.0 * (sol.mpg / dp.mpg - 1.0), 2),
-           "objective_gap_pct": round(100.0 * (sol.objective_g / dp.objective_g - 1.0), 2),
+           "gap_pct": pct_change(sol.mpg, dp.mpg),                   # None on a trace that never moves
+           "objective_gap_pct": pct_change(sol.objective_g, dp.objective_g),
            "schedule_mpg": sched, "schedule_infeasible_steps": sched_infeasible,
            "shifts": sol.shifts, "dp_shifts": dp.shifts,
            "lockup_events": sol.lockup_events, "infeasible_steps": infeasible,
@@ -115,11 +116,14 @@ def run_cmd(
     print(f"{veh.name} on {table.cycle_name} with the policy trained on {', '.join(pol.sources)}: "
           f"{out['mpg']:.2f} mpg, {out['shifts']} shifts, infeasible steps {infeasible}, "
           f"rule violations {run.stuck_steps}")
+    gap = "-" if out["gap_pct"] is None else f"{out['gap_pct']:+.2f} %"
+    ogap = "-" if out["objective_gap_pct"] is None else f"{out['objective_gap_pct']:+.2f} %"
     print(f"deterministic DP (knows the whole cycle): {out['dp_mpg']:.2f} mpg, {dp.shifts} shifts; "
-          f"policy {out['gap_pct']:+.2f} % in mpg, {out['objective_gap_pct']:+.2f} % in fuel + busyness penalties")
+          f"policy {gap} in mpg, {ogap} in fuel + busyness penalties")
     if sched is not None:
+        sgap = pct_change(sched, dp.mpg)
         print(f"schedule extracted from the DP on the training cycles: {sched:.2f} mpg "
-              f"({100 * (sched / dp.mpg - 1):+.2f} %), infeasible steps {sched_infeasible}")
+              f"({'-' if sgap is None else f'{sgap:+.2f} %'}), infeasible steps {sched_infeasible}")
     print(f"{rate / 1e6:.1f} million policy steps per second")
 
 

@@ -103,7 +103,7 @@ def _register_schedule(app: typer.Typer) -> None:
         from .. import api
         from ..report.output import prepare_report_dir, write_frame_csv
         from ..studies.schedule import fit_schedule, plot_schedule, run_schedule
-        from ..validate import dumps_json
+        from ..validate import dumps_json, pct_change
         cyc = [c.strip() for c in cycles.split(",") if c.strip()]
         if not cyc:
             raise InputError("name at least one cycle", field="cycles")
@@ -125,7 +125,7 @@ def _register_schedule(app: typer.Typer) -> None:
             bad = int(rb.infeasible_steps.size) + int(s.infeasible_steps.size)
             rows.append({"cycle": s.table.cycle_name, "status": "ok" if bad == 0 else "infeasible",
                          "dp_mpg": round(s.mpg, 3), "schedule_mpg": round(rb.mpg, 3),
-                         "gap_pct": round(100 * (rb.mpg / s.mpg - 1), 2), "dp_shifts": s.shifts,
+                         "gap_pct": pct_change(rb.mpg, s.mpg), "dp_shifts": s.shifts,
                          "dp_infeasible_steps": int(s.infeasible_steps.size),
                          "schedule_shifts": rb.shifts, "schedule_infeasible_steps": int(rb.infeasible_steps.size)})
         out = {"vehicle": veh.name, "status": "ok" if all(r["status"] == "ok" for r in rows) else "infeasible",
@@ -161,7 +161,7 @@ def _register_schedule(app: typer.Typer) -> None:
                            "infeasible", "-", str(r["dp_shifts"]), str(r["schedule_shifts"]),
                            str(r["schedule_infeasible_steps"]))
                 continue
-            t2.add_row(r["cycle"], f"{r['dp_mpg']:.2f}", f"{r['schedule_mpg']:.2f}", f"{r['gap_pct']:+.1f} %",
+            t2.add_row(r["cycle"], f"{r['dp_mpg']:.2f}", f"{r['schedule_mpg']:.2f}", "-" if r["gap_pct"] is None else f"{r['gap_pct']:+.1f} %",
                        str(r["dp_shifts"]), str(r["schedule_shifts"]), str(r["schedule_infeasible_steps"]))
         con.print(t2)
         con.print("(the DP minimises fuel plus busyness penalties under MESAU; a schedule that cannot follow "

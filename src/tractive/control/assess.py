@@ -46,6 +46,7 @@ class Assessment:
         return self.control.solution
 
     def summary(self) -> dict:
+        from ..validate import pct_change
         c, d, b = self.calibration, self.dp, self.bound
         ok = c.infeasible_steps.size == 0
         cal_mpg = round(c.mpg, 3) if ok else None
@@ -55,8 +56,8 @@ class Assessment:
             "calibration": self.control.calibration.name,
             "status": "ok" if ok and d.infeasible_steps.size == 0 else "infeasible",
             "calibration_mpg": cal_mpg, "dp_mpg": round(d.mpg, 3), "bound_mpg": round(b.mpg, 3),
-            "gap_pct": round(100.0 * (c.mpg / d.mpg - 1.0), 2) if ok else None,
-            "bound_gap_pct": round(100.0 * (c.mpg / b.mpg - 1.0), 2) if ok else None,
+            "gap_pct": pct_change(c.mpg, d.mpg) if ok else None,          # None too on a trace that never moves
+            "bound_gap_pct": pct_change(c.mpg, b.mpg) if ok else None,
             "calibration_fuel_g": round(c.fuel_g, 2), "dp_fuel_g": round(d.fuel_g, 2), "bound_fuel_g": round(b.fuel_g, 2),
             "calibration_objective_g": round(obj_c, 2), "dp_objective_g": round(d.objective_g, 2),
             "shifts": c.shifts, "dp_shifts": d.shifts, "bound_shifts": b.shifts,

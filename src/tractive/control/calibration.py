@@ -51,7 +51,6 @@ the file, line and field.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -189,13 +188,8 @@ def load_calibration(name_or_path: str | Path) -> Calibration:
     """Load a built-in calibration by name or a calibration TOML by path."""
     p = Path(str(name_or_path))
     if p.suffix == ".toml" or p.exists():
-        if not p.exists():
-            raise InputError("calibration file not found", file=str(p))
-        try:
-            text = p.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise InputError(f"cannot read calibration file: {exc}", file=str(p)) from None
-        return parse_calibration(text, str(p))
+        from ..validate import read_text
+        return parse_calibration(read_text(p, what="calibration file"), str(p))   # a file, within the size limit
     name = str(name_or_path)
     if name not in list_calibrations():
         raise InputError(f"unknown calibration '{name}'; built-in calibrations: {', '.join(list_calibrations())}",
@@ -206,17 +200,8 @@ def load_calibration(name_or_path: str | Path) -> Calibration:
 
 def parse_calibration(text: str, source: str = "<calibration>") -> Calibration:
     """Parse and validate calibration TOML text."""
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        msg = str(exc)
-        line = None
-        if "(at line" in msg:
-            try:
-                line = int(msg.split("(at line")[1].split(",")[0])
-            except ValueError:
-                line = None
-        raise InputError(f"malformed TOML: {msg.split(' (at line')[0]}", file=source, row=line, kind="line") from None
+    from ..validate import loads_toml
+    raw = loads_toml(text, source)          # malformed TOML: one line with its line number
     return _Parser(text, source).build(raw)
 
 

@@ -238,26 +238,37 @@ class Policy:
 
     @classmethod
     def load(cls, path) -> "Policy":
-        p = Path(path)
-        if not p.is_file():
-            raise InputError("policy file not found", file=str(p))
+        import zipfile
+
+        from ..validate import input_file
+        p = input_file(path, what="policy file")
         try:
             with np.load(p, allow_pickle=False) as z:
                 meta = json.loads(bytes(z["meta"]).decode())
                 arrays = {k: np.array(z[k]) for k in z.files if k != "meta"}
-        except (OSError, ValueError, KeyError, EOFError) as exc:
+            if not isinstance(meta, dict):
+                raise ValueError("its metadata is not a table")
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, UnicodeDecodeError) as exc:
             raise InputError(f"not a tractive policy file ({type(exc).__name__}: {exc})", file=str(p)) from None
         if meta.get("format") != FORMAT:
             raise InputError(f"not a tractive policy file (format {meta.get('format')!r}, expected {FORMAT!r})",
                              file=str(p))
         W = arrays.get("W")
         vs, acc = arrays.get("speed_nodes_mps"), arrays.get("accel_nodes_mps2")
-        if W is None or vs is None or acc is None or W.shape != (vs.size, acc.size, len(meta["states"])) \
-                or not np.all(np.isfinite(W)):
-            raise InputError("policy file is damaged (value table missing, misshapen or not finite)", file=str(p))
-        return cls(meta["vehicle"], list(meta["states"]), dict(meta["rules"]), float(meta["gamma"]), vs, acc, W,
-                   list(meta.get("sources", [])), int(meta.get("iterations", 0)), float(meta.get("residual", 0.0)),
-                   arrays.get("node_counts"))
+        damaged = InputError("policy file is damaged (value table missing, misshapen or not finite)", file=str(p))
+        try:
+            states = list(meta["states"])
+            if W is None or vs is None or acc is None or W.shape != (vs.size, acc.size, len(states)) \
+                    or not np.all(np.isfinite(W)) or not np.all(np.isfinite(vs)) or not np.all(np.isfinite(acc)):
+                raise damaged
+            gamma = float(meta["gamma"])
+            if not 0.0 < gamma < 1.0:
+                raise damaged
+            return cls(str(meta["vehicle"]), states, dict(meta["rules"]), gamma, vs, acc, W,
+                       list(meta.get("sources", [])), int(meta.get("iterations", 0)),
+                       float(meta.get("residual", 0.0)), arrays.get("node_counts"))
+        except (KeyError, TypeError, ValueError, OverflowError):
+            raise damaged from None
 
 
 def _rules_dict(r: Rules) -> dict:

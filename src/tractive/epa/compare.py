@@ -48,6 +48,9 @@ def read_predictions(path: str | Path) -> pd.DataFrame:
     df["csv_row"] = np.arange(len(df)) + 2
     df[CONFIG] = pd.to_numeric(df[CONFIG], errors="coerce")
     df = df[df[CONFIG].notna()].copy()
+    if df.empty:
+        raise InputError("predictions file has no rows with a configuration; run 'tractive epa predict' first",
+                         file=str(p), row=2)
     cfg = df[CONFIG].to_numpy(dtype=float)
     bad = np.flatnonzero(~np.isfinite(cfg) | (cfg != np.round(cfg)) | (np.abs(cfg) > 1e15))
     if bad.size:

@@ -275,7 +275,7 @@ def run_predictions(testcar: str | Path, out: str | Path, *, jobs: int | None = 
     out = Path(out)
     if out.exists() and out.resolve() == Path(testcar).resolve():
         raise InputError("--out is the test-car file itself; choose another name", file=str(out))
-    if not out.exists():
+    if not out.is_file() or out.is_symlink():        # a new file, or a name that is no file ("", a directory)
         output_file(out, "out", inputs=[testcar])
     with output_lock(out):
         fp = run_fingerprint(testcar, assumptions, limit)

@@ -503,8 +503,10 @@ def _common(table, vehicle, rules, options):
     dt_pos = data.dt[data.dt > 0]
     e_level = dz * b.capacity_c * float(b.ocv_v.max())
     p_lim = max(b.max_discharge_w, b.max_charge_w)
-    dmax = int(math.ceil(p_lim * float(dt_pos.max() if dt_pos.size else 1.0) / e_level)) + 1
-    dmax = min(dmax, n_lv)        # a move beyond the grid never lands on it (a tiny battery: no 10^7 loop)
+    moves = p_lim * float(dt_pos.max() if dt_pos.size else 1.0) / e_level
+    # a move beyond the grid never lands on it (a tiny battery or a huge power: no 10^7 loop, no overflow)
+    dmax = n_lv if not math.isfinite(moves) or moves >= n_lv else int(math.ceil(moves)) + 1
+    dmax = min(dmax, n_lv)
     args = (n_lv, z0, dz, dmax, b.capacity_c, b.soc_axis, b.ocv_v, b.resistance_ohm, b.max_discharge_w,
             b.max_charge_w, data.dt, data.tau_req, data.tau_ct, data.tau_max, data.ftab, data.tm_lo, data.tm_hi,
             data.ptab, data.blend_lo, data.on_pen, data.off_pen, data.pt_off)

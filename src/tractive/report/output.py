@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import tempfile
 from pathlib import Path
@@ -39,15 +40,23 @@ def atomic_write(path, mode: str = "w", *, exclusive: bool = False, encoding: st
         raise InputError(f"cannot write output: {exc.strerror}", file=str(p)) from None
     ok = False
     try:
-        if mode is None:
-            os.close(fd)
-            yield Path(tmp)
-        else:
-            kw = {} if "b" in mode else {"encoding": encoding, "newline": newline}
-            with os.fdopen(fd, mode, **kw) as fh:
-                yield fh
-                fh.flush()
-                os.fsync(fh.fileno())
+        try:
+            if mode is None:
+                os.close(fd)
+                yield Path(tmp)
+            else:
+                kw = {} if "b" in mode else {"encoding": encoding, "newline": newline}
+                with os.fdopen(fd, mode, **kw) as fh:
+                    yield fh
+                    fh.flush()
+                    os.fsync(fh.fileno())
+        except OSError as exc:
+            if exc.errno not in _FULL:
+                raise
+            from ..errors import RunError
+            raise RunError(f"cannot write output: {exc.strerror}; "
+                           f"{'the previous file is kept' if p.exists() else 'nothing was written'}",
+                           file=str(p)) from None
         os.chmod(tmp, 0o666 & ~_umask())
         if exclusive:
             try:
@@ -63,6 +72,9 @@ def atomic_write(path, mode: str = "w", *, exclusive: bool = False, encoding: st
         if not ok:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
+
+
+_FULL = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS, errno.EIO}   # the disk refused the write
 
 
 def _umask() -> int:

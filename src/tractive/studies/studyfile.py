@@ -30,7 +30,6 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -205,17 +204,8 @@ def load_study(name_or_path: str | Path) -> Study:
     """Read, validate and check a study file (or a built-in study by name)."""
     from ..vehicle.vehicle import _find_line
     text, source, base_dir = _read(name_or_path)
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        msg = str(exc)
-        line = None
-        if "(at line" in msg:
-            try:
-                line = int(msg.split("(at line")[1].split(",")[0])
-            except ValueError:
-                line = None
-        raise InputError(f"malformed TOML: {msg.split(' (at line')[0]}", file=source, row=line, kind="line") from None
+    from ..validate import loads_toml
+    raw = loads_toml(text, source)          # malformed TOML: one line with its line number
     try:
         spec = StudyFileSpec.model_validate(raw)
     except ValidationError as exc:

@@ -340,20 +340,20 @@ class PerformanceSpec(_Strict):
 
 
 class MotorSpec(_Strict):
-    max_torque_nm: float = Field(gt=0)
-    max_power_kw: float = Field(gt=0)
-    max_rpm: float = Field(gt=0)
-    inertia_kg_m2: float = Field(0.0, ge=0)
+    max_torque_nm: float = Field(gt=0, le=1e4)
+    max_power_kw: float = Field(gt=0, le=1e4)
+    max_rpm: float = Field(gt=0, le=1e5)
+    inertia_kg_m2: float = Field(0.0, ge=0, le=100)
     efficiency_map: EfficiencyMap
 
 
 class BatterySpec(_Strict):
-    capacity_ah: float = Field(gt=0)
+    capacity_ah: float = Field(ge=0.01, le=1e4)         # a physical cell string, not 1e-6 or 1e308
     soc_axis: list[float] = Field(min_length=2)
     ocv_v: list[float] = Field(min_length=2)
     resistance_ohm: list[float] = Field(min_length=2)
-    max_discharge_kw: float = Field(gt=0)
-    max_charge_kw: float = Field(gt=0)
+    max_discharge_kw: float = Field(gt=0, le=1e4)
+    max_charge_kw: float = Field(gt=0, le=1e4)
     soc_min: float = Field(0.3, ge=0, le=1)
     soc_max: float = Field(0.8, ge=0, le=1)
 
@@ -375,9 +375,9 @@ class HybridSpec(_Strict):
     """Parallel hybrid, motor on the gearbox input (P2), engine disconnect clutch."""
     architecture: Literal["p2"] = "p2"
     soc_initial: float = Field(0.6, gt=0, lt=1)
-    engine_start_g: float = Field(0.25, ge=0)
+    engine_start_g: float = Field(0.25, ge=0, le=1e3)
     regen_max_share: float = Field(0.8, ge=0, le=1)
-    electric_accessory_w: float = Field(400.0, ge=0)
+    electric_accessory_w: float = Field(400.0, ge=0, le=1e5)
     motor: MotorSpec
     battery: BatterySpec
 

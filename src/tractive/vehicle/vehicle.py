@@ -7,7 +7,6 @@ them into :class:`Vehicle` with errors that name the file, line and field.
 from __future__ import annotations
 
 import copy
-import tomllib
 from dataclasses import dataclass, field
 from functools import lru_cache
 from importlib import resources
@@ -99,17 +98,8 @@ def list_vehicles() -> list[str]:
 def load_vehicle(name_or_path: str | Path, overrides: dict[str, Any] | None = None) -> Vehicle:
     """Load a built-in vehicle by name or a vehicle TOML file by path."""
     text, source, base_dir = _read_vehicle_text(name_or_path)
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        msg = str(exc)
-        line = None
-        if "(at line" in msg:
-            try:
-                line = int(msg.split("(at line")[1].split(",")[0])
-            except ValueError:
-                line = None
-        raise InputError(f"malformed TOML: {msg.split(' (at line')[0]}", file=source, row=line, kind="line") from None
+    from ..validate import loads_toml
+    raw = loads_toml(text, source)          # malformed TOML: one line with its line number
     raw["__base_dir__"] = str(base_dir) if base_dir else None
     if "name" not in raw and base_dir is not None:
         raw["name"] = Path(source).stem          # a file's name is its vehicle's name unless it says otherwise
@@ -417,8 +407,10 @@ def _build_electric(h):
     from .electric import Battery, HybridSystem, Motor
     m, b = h.motor, h.battery
     em = m.efficiency_map
-    t, n, tab = np.asarray(em.torque_axis_nm, float), np.asarray(em.speed_axis_rpm, float), np.asarray(em.table, float)
-    if tab.shape != (t.size, n.size) or np.any(np.diff(t) <= 0) or np.any(np.diff(n) <= 0):
+    t, n = np.asarray(em.torque_axis_nm, float), np.asarray(em.speed_axis_rpm, float)
+    ragged = len(em.table) != t.size or any(len(row) != n.size for row in em.table)
+    tab = np.zeros((t.size, n.size)) if ragged else np.asarray(em.table, float)
+    if ragged or tab.shape != (t.size, n.size) or np.any(np.diff(t) <= 0) or np.any(np.diff(n) <= 0):
         raise InputError(f"motor efficiency table must be {t.size} x {n.size} (torque x speed) with increasing axes",
                          field="hybrid.motor.efficiency_map")
     if np.any(tab <= 0) or np.any(tab > 1):
