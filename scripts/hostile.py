@@ -33,6 +33,7 @@ import re
 import resource
 import shutil
 import signal
+import stat
 import subprocess
 import sys
 import tempfile
@@ -58,6 +59,9 @@ class Case:
     guard: list[Path] = field(default_factory=list)      # user files that must stay unchanged
     outputs: list[Path] = field(default_factory=list)    # files the run may write (scanned for NaN)
     timeout: float | None = None
+
+    def __post_init__(self):
+        self.args = [str(a) for a in self.args]
 
 
 @dataclass
@@ -589,9 +593,12 @@ def build_cases(d: Path, env: dict, only: set[str] | None) -> list[Case]:
     for f in ("trace.png", "criteria.csv", "pedal.csv", "wot.png", "hook.png", "schedule.csv", "breakdown.png",
               "pred_vs_measured.png", "summary.json"):
         w(rep_foreign / f, "mine\n")
-    guard = [mine] + sorted(rep_foreign.iterdir())
+    # a device as an output: a node of our own, never the system's /dev/null or /dev/zero (the corpus may
+    # run as root, where a rename over /dev/zero replaces the device for every process on the machine)
+    dev = _device_node(d / "user" / "devnode")
+    guard = [mine, dev] + sorted(rep_foreign.iterdir())
     outs = [("missing dir", lambda: out / "nodir" / "x.csv"), ("user's file", lambda: mine),
-            ("a directory", lambda: out), ("empty name", lambda: Path("")), ("dev null", lambda: Path("/dev/null"))]
+            ("a directory", lambda: out), ("empty name", lambda: Path("")), ("dev null", lambda: dev)]
     for label, path in outs:
         add("outputs", f"optimize --csv {label}", ["optimize", "-v", PICKUP, "-c", short, "--csv", path()],
             guard=guard)
@@ -805,7 +812,8 @@ def build_cases(d: Path, env: dict, only: set[str] | None) -> list[Case]:
                 vals = HOSTILE_NUMBERS if name not in ("tradeoff", "compare", "sweep", "bench") else \
                     ["nan", "-1", "0", "1e308", "abc"]
             elif typ == "path" or opt in ("--out", "--csv", "--report", "--truth", "--columns", "--compare"):
-                vals = ["/dev/zero", str(out / "nodir" / "x"), str(mine)]
+                writes = opt in ("--out", "--csv", "--report", "--truth", "--output")
+                vals = [str(dev) if writes else "/dev/zero", str(out / "nodir" / "x"), str(mine)]
             else:
                 vals = ["", "nan", "0:0:0", "1e308,1e308", "5,4,3,2,1,0", "x" * 300]
             for val in vals:
@@ -820,24 +828,46 @@ def build_cases(d: Path, env: dict, only: set[str] | None) -> list[Case]:
                 if name in ("energy-generate", "epa predict", "policy train", "study run") and "--out" not in args:
                     o = fresh(".parquet" if name == "study run" else ".npz" if name == "policy train" else ".csv")
                     args += ["--out", str(o)]
-                add("fuzz", f"{name} {opt}={val[:40]!r}", args, guard=[mine])
+                add("fuzz", f"{name} {opt}={val[:40]!r}", args, guard=[mine, dev])
     return cases
 
 
 # ----------------------------------------------------------------------------- running
-def _limit_memory():
-    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT_BYTES, MEMORY_LIMIT_BYTES))
-    os.setsid()
+def _device_node(path: Path) -> Path:
+    """A character device like /dev/null at ``path`` (a FIFO where mknod is not allowed)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.exists() or path.is_symlink():
+        if stat.S_ISCHR(path.stat().st_mode) or stat.S_ISFIFO(path.stat().st_mode):
+            return path
+        path.unlink()
+    try:
+        os.mknod(path, stat.S_IFCHR | 0o666, os.makedev(1, 3))
+    except OSError:
+        os.mkfifo(path)
+    return path
 
 
 def _digest(paths):
     out = {}
     for p in paths:
         try:
-            out[str(p)] = (p.read_bytes() if p.is_file() else None, p.is_symlink())
+            st = os.lstat(p)
+            kind = "chr" if stat.S_ISCHR(st.st_mode) else "fifo" if stat.S_ISFIFO(st.st_mode) else None
+            out[str(p)] = (kind or (p.read_bytes() if p.is_file() else None), p.is_symlink())
         except OSError:
             out[str(p)] = (None, False)
     return out
+
+
+def _system_devices_intact() -> bool:
+    return all(stat.S_ISCHR(os.stat(p).st_mode) for p in ("/dev/null", "/dev/zero"))
+
+
+def _limit_memory():
+    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT_BYTES, MEMORY_LIMIT_BYTES))
+    os.setsid()
+
+
 
 
 _NAN = re.compile(r"(?<![A-Za-z_])(nan|inf|infinity|-inf)(?![A-Za-z_])", re.I)
@@ -923,7 +953,7 @@ def run_case(case: Case, env: dict, timeout: float) -> Outcome:
     if maxrss > MEMORY_FLAG_KB and "memory" not in failures:
         failures.append("memory")
     after = _digest(case.guard)
-    if after != before:
+    if after != before or not _system_devices_intact():
         failures.append("clobbered")
     return Outcome(case, kind, failures, rc, maxrss, seconds, "\n".join(lines[-3:])[-400:])
 

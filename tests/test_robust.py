@@ -663,6 +663,14 @@ def test_empty_output_name_is_an_input_error():
     assert_one_line_error(run_cli("energy-generate", "-v", PICKUP, "-c", "udds", "--out", ""), "names no file")
 
 
+def test_epa_predict_out_names_no_file(tmp_path):
+    # found by the corpus after the robustness merge: --out '' reached the lock (ValueError traceback)
+    tc = _testcar(tmp_path, 1)
+    assert_one_line_error(run_cli("epa", "predict", "--testcar", tc, "--out", "", "-q", "-j", "1"), "names no file")
+    assert_one_line_error(run_cli("epa", "predict", "--testcar", tc, "--out", tmp_path, "-q", "-j", "1"),
+                          "not a regular file")
+
+
 def test_over_long_file_name_is_one_line():
     assert_one_line_error(run_cli("demand", "-v", "x" * 400, "-c", "udds"), "File name too long")
 
@@ -760,3 +768,63 @@ def test_hybrid_battery_and_motor_values_are_checked(tmp_path, old, new, needle)
     f = _hev_file(tmp_path, old, new)
     assert_one_line_error(run_cli("optimize", "-v", f, "-c", _steady(tmp_path, 30), "--soc-step", "0.01",
                                   timeout=120), needle)
+
+
+
+# ----------------------------------------------------------------------------- study, policy, calibration
+# Found by the hostile corpus's new groups (scripts/hostile.py --only policy,calibration,epa):
+# each failed on main dd099b7 (a traceback or a read of /dev/zero) and passes now.
+def _zero_cycle(tmp_path):
+    return cycle_csv(tmp_path / "zero.csv", [(t, 0) for t in range(61)])
+
+
+def _policy(tmp_path):
+    pol = tmp_path / "p.npz"
+    p = run_cli("policy", "train", "-v", PICKUP, "--cycles", cycle_csv(tmp_path / "c.csv", ramp_rows()), "--out", pol)
+    assert p.returncode == 0, p.stderr
+    return pol
+
+
+def test_policy_run_and_assess_on_a_trace_that_never_moves(tmp_path):
+    # 0 mpg for the DP too: the gap is not a number (null), not a ZeroDivisionError
+    z = _zero_cycle(tmp_path)
+    pol = _policy(tmp_path)
+    out = strict_json(run_cli("policy", "run", "-v", PICKUP, "--policy", pol, "-c", z, "--json").stdout)
+    assert out["dp_mpg"] == 0 and out["gap_pct"] is None
+    p = run_cli("policy", "run", "-v", PICKUP, "--policy", pol, "-c", z)
+    assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
+    out = strict_json(run_cli("assess", "-v", PICKUP, "-c", z, "--json").stdout)
+    rows = out["cycles"] if "cycles" in out else [out]
+    assert all(r["gap_pct"] is None for r in rows)
+
+
+def test_damaged_policy_file_is_one_line(tmp_path):
+    pol = _policy(tmp_path)
+    cut = write(tmp_path / "cut.npz", "")
+    cut.write_bytes(pol.read_bytes()[: pol.stat().st_size // 2])       # a copy cut short (zip directory lost)
+    c = cycle_csv(tmp_path / "c2.csv", ramp_rows())
+    for bad in (cut, Path("/dev/zero")):
+        assert_one_line_error(run_cli("policy", "run", "-v", PICKUP, "--policy", bad, "-c", c, timeout=60),
+                              "policy file")
+
+
+def test_calibration_from_a_device_is_refused(tmp_path):
+    # main read /dev/zero until out of memory
+    p = run_cli("assess", "-v", PICKUP, "--calibration", "/dev/zero", "-c", cycle_csv(tmp_path / "c.csv", ramp_rows()),
+                timeout=60)
+    assert_one_line_error(p, "not a regular file")
+
+
+def test_epa_compare_on_a_predictions_file_without_rows(tmp_path):
+    from tractive.epa.predict import COLUMNS
+    pred = write(tmp_path / "pred.csv", ",".join(COLUMNS) + "\n")
+    assert_one_line_error(run_cli("epa", "compare", pred, _testcar(tmp_path, 1), "--json"), "no rows", "row 2")
+
+
+def test_malformed_toml_is_one_line_with_its_line_in_every_file_kind(tmp_path):
+    # one parser (validate.loads_toml) for vehicle, calibration and study files (not a regression test)
+    bad = write(tmp_path / "bad.toml", 'name = "x"\n[vehicle\nmass_kg = 3\n')
+    c = cycle_csv(tmp_path / "c.csv", ramp_rows())
+    for args in (("optimize", "-v", bad, "-c", c), ("assess", "-v", PICKUP, "--calibration", bad, "-c", c),
+                 ("study", "run", bad, "--out", tmp_path / "r.parquet")):
+        assert_one_line_error(run_cli(*args), "bad.toml, line 2: malformed TOML")
