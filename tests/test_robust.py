@@ -740,10 +740,13 @@ def test_hybrid_options_are_checked_before_the_cycle_is_read(tmp_path):
 
 
 def test_hybrid_csv_inside_its_own_report_is_refused(tmp_path):
+    # --csv naming the report's own hybrid.csv: two writers on one file (main wrote both)
     rep = tmp_path / "rep"
+    rep.mkdir()
     p = run_cli("optimize", "-v", HEV, "-c", _steady(tmp_path, 30), "--soc-step", "0.01", "--report", rep,
                 "--csv", rep / "hybrid.csv")
-    assert_one_line_error(p, "hybrid.csv")
+    assert_one_line_error(p, "report's own hybrid.csv")
+    assert list(rep.iterdir()) == []
 
 
 def test_hybrid_json_has_no_nan_when_the_result_is_not_finite(tmp_path):

@@ -241,7 +241,9 @@ class Policy:
         import zipfile
 
         from ..validate import input_file
-        p = input_file(path, what="policy file")
+        if not Path(path).exists():
+            raise InputError("policy file not found", file=str(path))
+        p = input_file(path, what="policy file")              # a regular file within the size limit
         try:
             with np.load(p, allow_pickle=False) as z:
                 meta = json.loads(bytes(z["meta"]).decode())
