@@ -18,7 +18,8 @@ Everything else a reverse-model vehicle needs is an assumption, collected in
   preset's boost gets a higher rated speed; missing cylinders are inferred (~0.5 L each);
 * gearbox by family: ``Automatic``/``Semi-Automatic`` -> planetary automatic with a
   torque converter; ``Automated Manual*`` -> ``dct`` (no converter); ``Manual`` ->
-  ``manual``; ``Continuously Variable``/``Selectable CVT`` -> ``cvt``: a geometric grid of
+  ``manual``; ``Continuously Variable``/``Selectable CVT`` -> a first-class ``cvt`` ([gearbox.cvt],
+  :mod:`tractive.vehicle.cvt`): a geometric grid of
   ``cvt_ratio_count`` ratios over ``cvt_spread`` with a ratio-rate limit
   (``cvt_max_shift`` grid steps per second) and a converter. Stepped ratios follow a
   progressive (Jante) series with the typical spread for the family and gear count;
@@ -488,8 +489,8 @@ def vehicle_dict(r: TestCarRecord, a: Assumptions = Assumptions()) -> dict[str, 
     turbo = tech.startswith("turbo")
     if fam == CVT:
         top = a.cvt_top_ratio
-        ratios = cvt_ratio_grid(a.cvt_ratio_count, a.cvt_spread, top)
-        n = len(ratios)
+        n = len(cvt_ratio_grid(a.cvt_ratio_count, a.cvt_spread, top))      # checks the count
+        ratios = []
     else:
         n = int(round(r.gears))
         top = _family_value(a.top_ratios, fam, n, "top_ratios")
@@ -517,7 +518,7 @@ def vehicle_dict(r: TestCarRecord, a: Assumptions = Assumptions()) -> dict[str, 
         "driveshaft": {"inertia_kg_m2": 0.0 if drive == "F" else 0.03},
         "gearbox": {"kind": fam, "ratios": ratios, "efficiency": eff,
                     "inertia_kg_m2": a.gearbox_inertia_kg_m2, "spin_loss_nm": spin[0],
-                    "spin_loss_nm_per_krpm": spin[1]},
+                    "spin_loss_nm_per_krpm": spin[1]} if fam != CVT else _cvt_gearbox(a, eff),
         "engine": {"parametric": {
             "displacement_l": r.displacement_l, "cylinders": cyl,
             "compression_ratio": a.compression_ratio_turbo if turbo else a.compression_ratio_na,
@@ -542,6 +543,24 @@ def vehicle_dict(r: TestCarRecord, a: Assumptions = Assumptions()) -> dict[str, 
         peak_nm = power_kw * 1e3 / (5500.0 * math.pi / 30.0) * (1.45 if turbo else 1.2)
         raw["converter"] = _converter(peak_nm, n, a, fam == CVT)
     return raw
+
+
+def cvt_ratio_rate_per_s(a: Assumptions = Assumptions()) -> float:
+    """The variator's ratio-rate limit, ln(ratio) per second, of ``cvt_max_shift`` grid steps per
+    1 s step on the builder's grid (``cvt_ratio_count`` ratios over ``cvt_spread``)."""
+    return float(a.cvt_max_shift) * math.log(a.cvt_spread) / (int(a.cvt_ratio_count) - 1)
+
+
+def _cvt_gearbox(a: Assumptions, efficiency: float) -> dict:
+    """A first-class CVT (``[gearbox.cvt]``, :mod:`tractive.vehicle.cvt`): ratio range
+    ``cvt_top_ratio * cvt_spread`` .. ``cvt_top_ratio`` on ``cvt_ratio_count`` grid ratios, the
+    rate limit of :func:`cvt_ratio_rate_per_s`, a converter launch, the belt-clamping pump as
+    the pump loss and a constant variator efficiency (the record has no variator map)."""
+    return {"kind": CVT, "efficiency": efficiency, "inertia_kg_m2": a.gearbox_inertia_kg_m2,
+            "cvt": {"ratio_max": a.cvt_top_ratio * a.cvt_spread, "ratio_min": a.cvt_top_ratio,
+                    "ratio_count": int(a.cvt_ratio_count), "max_ratio_rate_per_s": cvt_ratio_rate_per_s(a),
+                    "launch": "converter", "pump_loss_nm": a.spin_loss_nm_cvt,
+                    "pump_loss_nm_per_krpm": a.spin_loss_nm_per_krpm_cvt}}
 
 
 def _otto(tech: str, a: Assumptions) -> dict:
@@ -604,7 +623,7 @@ def rules_for(vehicle: Vehicle, a: Assumptions = Assumptions()):
     kind = vehicle.gearbox.kind
     mesau = float(a.mesau_rpm.get(kind, 1100.0)) if isinstance(a.mesau_rpm, dict) else float(a.mesau_rpm)
     if kind == CVT:
-        return Rules(beta_percent=a.cvt_beta_percent, mesau_rpm=mesau,
-                     max_shift=min(a.cvt_max_shift, vehicle.n_gears),
-                     release_on_downshift=False, lock_to_lock_upshift=True)
+        from ..optimize.rules import gearbox_rules
+        # the vehicle's [gearbox.cvt] rate limit sets the largest grid move per step
+        return gearbox_rules(Rules(beta_percent=a.cvt_beta_percent, mesau_rpm=mesau), vehicle.gearbox)
     return Rules(beta_percent=a.beta_percent, mesau_rpm=mesau)
