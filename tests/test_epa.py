@@ -255,7 +255,7 @@ def assert_one_line_error(proc, *needles):
 
 @pytest.fixture(scope="module")
 def subset_csv(tmp_path_factory):
-    """Six configurations of the calibration file (one per transmission family, a hybrid, and
+    """Six configurations of the calibration file (one per transmission family, a plug-in hybrid, and
     one with its axle ratio blanked out), written with BOM and the published columns."""
     if not CALIBRATION.exists():
         pytest.skip(f"EPA Test Car List not found at {CALIBRATION} (shared data absent)")
@@ -294,7 +294,7 @@ def test_cli_predict_subset_resume_and_compare(subset_csv, tmp_path):
         r = by_key[key]
         assert r["status"] == "ok", r
         assert all(0 < float(r[c]) < 150 for c in ("pred_udds_mpg", "pred_hwy_mpg", "pred_us06_mpg"))
-    assert by_key[pick[4]]["status"].startswith("skipped: hybrid")
+    assert by_key[pick[4]]["status"].startswith("unsupported: plug-in hybrid")   # the file's first hybrid
     assert by_key[pick[5]]["status"].startswith("skipped: absurd axle_ratio")
     assert by_key[pick[5]]["pred_udds_mpg"] == ""
 

@@ -83,8 +83,10 @@ def predict_cmd(
         if progress is not None and task is not None:
             progress.stop()
     elapsed = time.perf_counter() - t0
+    skipped = counts["skipped"] - counts.get("unsupported", 0)
     sys.stderr.write(f"{counts['total']} configurations: {counts['already_done']} already done, "
-                     f"{counts['ok']} predicted, {counts['skipped']} skipped; {elapsed:.1f} s -> {out}\n")
+                     f"{counts['ok']} predicted, {counts.get('unsupported', 0)} unsupported, {skipped} skipped; "
+                     f"{elapsed:.1f} s -> {out}\n")
 
 
 @epa_app.command("compare")
@@ -140,7 +142,8 @@ def compare_cmd(
         for name, just in (("group", "left"), ("cycle", "left"), ("n", "right"), ("median |e|", "right"),
                            ("p90 |e|", "right"), ("median bias", "right")):
             t.add_column(name, justify=just)
-        groups = {"all": stats["overall"]} if key == "overall" else stats[key]
+        groups = ({"conventional": stats["overall"], "  of which cvt": stats.get("cvt", {}),
+                   "hybrid (P2)": stats.get("hybrid", {})} if key == "overall" else stats[key])
         for grp, per in groups.items():
             first = True
             for cyc in ("udds", "hwy", "us06"):
@@ -151,6 +154,14 @@ def compare_cmd(
                           fmt(s, "p90_abs_pct"), fmt(s, "median_bias_pct"))
                 first = False
         con.print(t)
+        if key == "overall":
+            cov = stats.get("coverage") or {}
+            uns = cov.get("unsupported") or {}
+            con.print(f"coverage: {cov.get('predicted_conventional', 0)} conventional and "
+                      f"{cov.get('predicted_hybrid', 0)} hybrid (P2) configurations predicted; "
+                      f"{sum(uns.values())} unsupported"
+                      + (" (" + ", ".join(f"{n} {k}" for k, n in uns.items()) + ")" if uns else "")
+                      + f"; {cov.get('skipped', 0)} skipped")
     cvs = stats.get("cross_validated")
     if cvs:
         t = Table(title=f"cross-validated error in % of measured mpg ({cvs['folds']} folds by make and model, "

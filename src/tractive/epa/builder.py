@@ -84,7 +84,21 @@ tire_road_friction                 0.9      0.8-1.05      C/D skidpad 0.85-0.87 
 static_driven_axle_share.fwd       0.61     0.57-0.65     e.g. 61/39 % (Nissan Versa)
 static_driven_axle_share.rwd       0.48     0.42-0.52     e.g. 52/48 % (Mazda MX-5)
 cg_height_per_wheelbase            0.20     0.17-0.25     h 0.5-0.7 m, L 2.6-3.7 m
+hybrid_motor_kw                    38 kW    32-44.2       P2 motors: Ioniq 32, Tucson 44.2 kW
+hybrid_motor_base_rpm              1800     1500-2200     Ioniq 32 kW at 170 N m peak
+hybrid_battery_kwh                 1.5      1.49-1.56     Tucson 1.49, Explorer 1.5, Ioniq 1.56
+hybrid_battery_discharge_per_motor 1.125    1.0-1.3       motor at full power + accessories
+hybrid_dcdc_efficiency             0.90     0.85-0.95     12 V DC/DC converter
 =================================  =======  ============  ===================================
+
+Full hybrids (:func:`hybrid_architecture`): a hybrid with a stepped gearbox is a parallel P2
+(motor on the gearbox input behind an engine disconnect clutch, no converter: ``kind =
+"amt"``), described from the record (engine, gearbox family and gear count, ETW, target
+coefficients, N/V) plus a motor and battery of the class defaults above - published values of
+the P2 full hybrids in the file, not fitted to their measurements - with the built-in
+``crossover-hev-p2``'s motor map, battery curves, start cost and brake blending scaled to them
+(:func:`hybrid_section`). Plug-ins and power-split (e-CVT) hybrids are ``unsupported`` with the
+reason (:func:`unsupported_reason`).
 
 The friction scale of 0.55 that used to stand in for the reverse model's end-of-step
 kinetic-energy bias (+4.5 % wheel energy on UDDS) and for low part-load efficiency is gone:
@@ -213,6 +227,17 @@ class Assumptions:
     static_driven_axle_share: dict = field(default_factory=lambda: {"fwd": 0.61, "rwd": 0.48})
     cg_height_per_wheelbase: float = 0.20     # load transfer h / L at the traction limit
     cvt_wot_lockup: bool = True               # CVTs lock the converter early at WOT
+    # ---- full hybrids, parallel P2 (motor on the gearbox input, engine disconnect clutch); the
+    # record gives neither motor nor battery: class defaults (see CALIBRATED), the maps and
+    # curves are those of the built-in crossover-hev-p2 scaled to these sizes
+    hybrid_motor_kw: float = 38.0
+    hybrid_motor_base_rpm: float = 1800.0     # corner speed: peak torque = power / base speed
+    hybrid_battery_kwh: float = 1.5           # nominal energy at the template's OCV at soc_initial
+    hybrid_battery_discharge_per_motor: float = 1.125   # battery power limits / motor power
+    hybrid_battery_charge_per_motor: float = 1.0
+    hybrid_dcdc_efficiency: float = 0.90      # engine off: accessories from the battery via DC/DC
+    hybrid_soc_step: float = 0.001            # the DP's charge grid (tractive optimize's default)
+    hybrid_soc_tolerance: float = 0.005       # charge sustained: |SOC end - start| <= this x start
 
 
 @dataclass(frozen=True)
@@ -298,6 +323,22 @@ CALIBRATED: tuple[Calibrated, ...] = (
     Calibrated("static_driven_axle_share.rwd", 0.48, 0.42, 0.52,
                "rear share of rear-drive cars and trucks, e.g. 52/48 % (Mazda MX-5)"),
     Calibrated("cg_height_per_wheelbase", 0.20, 0.17, 0.25, "h/L: 0.5-0.7 m centre of gravity, 2.6-3.7 m wheelbase"),
+    # ---- P2 full hybrids: published typical values, not fitted to the hybrid records
+    Calibrated("hybrid_motor_kw", 38.0, 32.0, 44.2,
+               "P2 full hybrids of the file's class: Hyundai Ioniq Hybrid 32 kW (autofile.ca/en-ca/auto-news/"
+               "hyundai-electrification-plans-launch-with-ioniq), Tucson Hybrid 44.2 kW (greencarguide.co.uk/2020/"
+               "09/new-hyundai-tucson-has-plug-in-hybrid-hybrid-and-mild-hybrid-powertrains); mid-range"),
+    Calibrated("hybrid_motor_base_rpm", 1800.0, 1500.0, 2200.0,
+               "Ioniq Hybrid motor 32 kW and 125 lb-ft = 170 N m (ngtnews.com/hyundai-ioniq-plug-in-models-make-"
+               "u-s-debut): 32 kW / 170 N m = 188 rad/s = 1,800 rpm"),
+    Calibrated("hybrid_battery_kwh", 1.5, 1.49, 1.56,
+               "Tucson Hybrid 1.49 kWh (greencarguide.co.uk, as above), Explorer Hybrid 1.5 kWh (cnet.com/roadshow/"
+               "videos/2020-ford-explorer-hybrid-is-a-green-family-carrying-machine), Ioniq Hybrid 1.56 kWh "
+               "(ngtnews.com, as above)"),
+    Calibrated("hybrid_battery_discharge_per_motor", 1.125, 1.0, 1.3,
+               "the battery feeds the motor at full power plus accessories; as the built-in crossover-hev-p2 (45 kW "
+               "for a 40 kW motor)"),
+    Calibrated("hybrid_dcdc_efficiency", 0.90, 0.85, 0.95, "12 V DC/DC converters 0.85-0.95"),
 )
 
 
@@ -405,6 +446,84 @@ def powertrain_limitation(r: TestCarRecord) -> str:
     return ""
 
 
+# ---------------------------------------------------------------- hybrids
+P2, POWER_SPLIT, PLUG_IN, OTHER_HYBRID = "p2", "power-split", "plug-in", "hybrid"
+#: the built-in vehicle whose motor map, battery curves and hybrid settings the P2 records scale
+HYBRID_TEMPLATE = "crossover-hev-p2"
+_PLUG_IN_NAME = re.compile(r"phev|plug-in|e-hybrid|recharge|\b4xe\b", re.IGNORECASE)
+
+
+def hybrid_architecture(r: TestCarRecord) -> str:
+    """The hybrid architecture a record allows, from what it gives ("" for a conventional record):
+
+    * ``plug-in``: the vehicle has charge-depleting or electricity tests, or a plug-in model name;
+    * ``power-split``: a full hybrid tested with a ``Continuously Variable`` transmission - a
+      planetary power split or two-motor series-parallel drive (e-CVT), which the P2 model is not;
+    * ``p2``: a full hybrid with a stepped gearbox (automatic or automated manual): the motor
+      sits on the gearbox input behind an engine disconnect clutch (Hyundai/Kia TMED, Ford MHT);
+    * ``hybrid``: any other (e.g. a manual gearbox).
+    """
+    if not r.exclusion:
+        return ""
+    if "plug-in" in r.exclusion or _PLUG_IN_NAME.search(r.model or ""):
+        return PLUG_IN
+    fam = transmission_family(r.transmission)
+    if fam == CVT:
+        return POWER_SPLIT
+    if fam in (AUTOMATIC, DCT):
+        return P2
+    return OTHER_HYBRID
+
+
+def unsupported_reason(r: TestCarRecord) -> str:
+    """Why a hybrid record cannot be described ("" when it can: conventional or P2)."""
+    arch = hybrid_architecture(r)
+    if arch == PLUG_IN:
+        return ("plug-in hybrid (charge-depleting or electricity tests, or a plug-in name): its battery, motor and "
+                "charge-sustaining window are not in the record and differ from a full hybrid's")
+    if arch == POWER_SPLIT:
+        return ("power-split / two-motor (e-CVT) hybrid (a hybrid with a continuously variable transmission): "
+                "not modelled, tractive's hybrid is a parallel P2 on a stepped gearbox")
+    if arch == OTHER_HYBRID:
+        return f"hybrid with a {r.transmission or 'unknown'} transmission: no P2 description for it"
+    return ""
+
+
+def hybrid_section(a: Assumptions = Assumptions()) -> dict[str, Any]:
+    """The ``[hybrid]`` section of a P2 record: the template's (``HYBRID_TEMPLATE``) settings,
+    motor map and battery curves, scaled to ``hybrid_motor_kw`` (peak torque = power / base
+    speed; the map's torque axis in proportion, i.e. efficiency at the same share of peak
+    torque) and ``hybrid_battery_kwh`` (capacity at the template's voltage, resistance
+    inversely); battery power limits in proportion to the motor; the accessories' alternator
+    load fed from the battery through a DC/DC while the engine is off."""
+    import tomllib
+
+    from ..vehicle.vehicle import vehicle_file_text
+    t = tomllib.loads(vehicle_file_text(HYBRID_TEMPLATE))["hybrid"]
+    m, b = t["motor"], t["battery"]
+    kw = float(a.hybrid_motor_kw)
+    torque = kw * 1e3 / (a.hybrid_motor_base_rpm * math.pi / 30.0)
+    k_t = torque / float(m["max_torque_nm"])
+    em = m["efficiency_map"]
+    ocv0 = float(np.interp(t["soc_initial"], b["soc_axis"], b["ocv_v"]))
+    ah = float(a.hybrid_battery_kwh) * 1e3 / ocv0
+    k_r = float(b["capacity_ah"]) / ah
+    return {
+        "architecture": P2, "soc_initial": t["soc_initial"], "engine_start_g": t["engine_start_g"],
+        "regen_max_share": t["regen_max_share"],
+        "electric_accessory_w": a.alternator_current_a * 14.0 / a.hybrid_dcdc_efficiency,
+        "motor": {"max_torque_nm": torque, "max_power_kw": kw, "max_rpm": m["max_rpm"],
+                  "inertia_kg_m2": float(m.get("inertia_kg_m2", 0.0)) * k_t,
+                  "efficiency_map": {"torque_axis_nm": [float(x) * k_t for x in em["torque_axis_nm"]],
+                                     "speed_axis_rpm": list(em["speed_axis_rpm"]), "table": em["table"]}},
+        "battery": {"capacity_ah": ah, "soc_axis": list(b["soc_axis"]), "ocv_v": list(b["ocv_v"]),
+                    "resistance_ohm": [float(x) * k_r for x in b["resistance_ohm"]],
+                    "max_discharge_kw": kw * a.hybrid_battery_discharge_per_motor,
+                    "max_charge_kw": kw * a.hybrid_battery_charge_per_motor,
+                    "soc_min": b["soc_min"], "soc_max": b["soc_max"]},
+    }
+
+
 def infer_cylinders(displacement_l: float) -> int:
     """A typical cylinder count for a displacement when the record has none (~0.5 L each)."""
     for limit, n in ((1.6, 3), (2.7, 4), (4.0, 6), (7.0, 8)):
@@ -482,6 +601,10 @@ def vehicle_dict(r: TestCarRecord, a: Assumptions = Assumptions()) -> dict[str, 
     problem = record_problem(r)
     if problem:
         raise InputError(problem[1], row=r.csv_row, field=problem[0])
+    why = unsupported_reason(r)
+    if why:
+        raise InputError(f"unsupported: {why}", row=r.csv_row, field="transmission")
+    hybrid = hybrid_architecture(r) == P2
     fam = transmission_family(r.transmission)
     power_kw = r.rated_hp * HP_TO_KW
     tech = infer_technology(r.displacement_l, power_kw, a)
@@ -530,6 +653,11 @@ def vehicle_dict(r: TestCarRecord, a: Assumptions = Assumptions()) -> dict[str, 
                         "power_steering_nm": a.power_steering_nm,
                         "power_steering_nm_per_krpm": a.power_steering_nm_per_krpm},
     }
+    if hybrid:
+        # P2: the motor takes the converter's place (launch on the motor and clutch)
+        raw["gearbox"]["kind"] = "amt"
+        raw["hybrid"] = hybrid_section(a)
+        raw["description"] = f"{r.make} {r.model} (P2 hybrid, {r.transmission}, {r.gears:g} gears)"[:200]
     if fam == CVT:
         raw["performance"] = {"wot_lockup": bool(a.cvt_wot_lockup)}
     if a.min_map_kpa is not None:
@@ -537,7 +665,7 @@ def vehicle_dict(r: TestCarRecord, a: Assumptions = Assumptions()) -> dict[str, 
     if drive in a.transfer_case_efficiency:
         raw["transfer_case"] = {"ratio": 1.0, "efficiency": float(a.transfer_case_efficiency[drive]),
                                 "inertia_kg_m2": 0.02}
-    if fam in (AUTOMATIC, CVT):
+    if fam in (AUTOMATIC, CVT) and not hybrid:
         # converter size from a typical peak torque: rated power at 5,500 rpm, times the
         # torque rise of an NA (1.2) or turbo (1.45) engine
         peak_nm = power_kw * 1e3 / (5500.0 * math.pi / 30.0) * (1.45 if turbo else 1.2)
@@ -614,13 +742,13 @@ def build_testcar_vehicle(r: TestCarRecord, a: Assumptions = Assumptions()) -> V
     raise first
 
 
-def rules_for(vehicle: Vehicle, a: Assumptions = Assumptions()):
+def rules_for(vehicle: Vehicle, a: Assumptions = Assumptions(), family: str | None = None):
     """The drivability rules used for a test-car vehicle: beta and MESAU for stepped
     gearboxes; for a CVT grid the ratio-rate limit, a smaller busyness penalty, and ratio
     steps that keep the converter clutch applied (a CVT does not release it to change
     ratio: UDDS median |e| 5.3 -> 5.1 %, CVT p90 8.1 -> 7.1 %)."""
     from ..optimize import Rules
-    kind = vehicle.gearbox.kind
+    kind = family or vehicle.gearbox.kind       # a P2 hybrid ("amt") keeps its record's family's MESAU
     mesau = float(a.mesau_rpm.get(kind, 1100.0)) if isinstance(a.mesau_rpm, dict) else float(a.mesau_rpm)
     if kind == CVT:
         from ..optimize.rules import gearbox_rules

@@ -19,7 +19,7 @@ import pandas as pd
 
 from ..errors import InputError
 from .builder import transmission_family
-from .predict import COLUMNS, is_ok
+from .predict import COLUMNS, CONVENTIONAL, HYBRID_P2, UNSUPPORTED, is_ok
 from .testcar import CONFIG, VEHICLE_ID, configurations, measured_table, read_testcar
 
 #: (name, predicted column, measured column)
@@ -71,7 +71,14 @@ def comparison_table(predictions: pd.DataFrame, measured: pd.DataFrame) -> pd.Da
     meas = measured.drop(columns=[c for c in ("make", "model", "vehicle_type", "transmission", "gears")
                                   if c in measured and c in predictions], errors="ignore")
     df = predictions.merge(meas, on=[VEHICLE_ID, CONFIG], how="left", validate="one_to_one")
-    ok = df["status"].map(is_ok) & (df["exclusion"].fillna("") == "")
+    conventional = df["exclusion"].fillna("") == ""
+    if "powertrain" not in df:           # a predictions file from before the hybrids
+        df["powertrain"] = ""
+    given = df["powertrain"].fillna("").astype(str)
+    df["powertrain"] = np.where(given != "", given, np.where(conventional, CONVENTIONAL, ""))
+    # a hybrid's row counts only as what it was predicted as (a P2 hybrid), never as conventional
+    ok = df["status"].map(is_ok) & ((conventional & (df["powertrain"] == CONVENTIONAL))
+                                    | (df["powertrain"] == HYBRID_P2) & df["exclusion"].notna())
     for name, pcol, mcol in CYCLES:
         err = 100.0 * (df[pcol] - df[mcol]) / df[mcol]
         df[f"err_{name}_pct"] = np.where(ok & np.isfinite(err), err, np.nan)
@@ -90,8 +97,30 @@ def _stats(err: pd.Series) -> dict:
 
 
 def error_statistics(df: pd.DataFrame) -> dict:
-    """Error statistics per cycle: overall and by vehicle type, transmission type, family."""
-    out: dict = {"overall": {}, "by_vehicle_type": {}, "by_transmission": {}, "by_family": {}}
+    """Error statistics per cycle of the conventional vehicles: overall and by vehicle type,
+    transmission type, family; ``cvt``: the conventional CVTs (the family's figures);
+    ``hybrid``: the P2 hybrid records, apart (they are not in the other groups), with
+    ``hybrid_rows``, each hybrid record's predictions, measurements and errors."""
+    out: dict = {"overall": {}, "by_vehicle_type": {}, "by_transmission": {}, "by_family": {}, "cvt": {},
+                 "hybrid": {}, "hybrid_rows": []}
+    pt = df["powertrain"] if "powertrain" in df else pd.Series(CONVENTIONAL, index=df.index)
+    hyb = df[pt == HYBRID_P2]
+    df = df[pt != HYBRID_P2]
+    for name, _, _ in CYCLES:
+        col = f"err_{name}_pct"
+        out["cvt"][name] = _stats(df.loc[df["family"] == "cvt", col])
+        out["hybrid"][name] = _stats(hyb[col])
+    for _, r in hyb.iterrows():
+        if not is_ok(r["status"]):
+            continue
+        row = {"vehicle_id": str(r[VEHICLE_ID]), "config": int(r[CONFIG]), "make": str(r.get("make", "")),
+               "model": str(r.get("model", ""))}
+        for name, pcol, mcol in CYCLES:
+            for key, v in ((f"pred_{name}_mpg", r[pcol]), (f"meas_{name}_mpg", r[mcol]),
+                           (f"err_{name}_pct", r[f"err_{name}_pct"])):
+                v = pd.to_numeric(v, errors="coerce")
+                row[key] = round(float(v), 3) if np.isfinite(v) else None
+        out["hybrid_rows"].append(row)
     for name, _, _ in CYCLES:
         col = f"err_{name}_pct"
         out["overall"][name] = _stats(df[col])
@@ -104,6 +133,20 @@ def error_statistics(df: pd.DataFrame) -> dict:
     return out
 
 
+def coverage(df: pd.DataFrame) -> dict:
+    """What became of every row: predicted conventional / hybrid, unsupported (by the kind
+    named in the status, e.g. ``plug-in hybrid``), skipped."""
+    status = df["status"].fillna("").astype(str)
+    ok = status.map(is_ok)
+    pt = df["powertrain"].fillna("").astype(str)
+    uns = status[status.str.startswith(UNSUPPORTED + ":")]
+    kinds = uns.str.slice(len(UNSUPPORTED) + 1).str.strip().str.split(r" \(|:", n=1, regex=True).str[0]
+    return {"predicted_conventional": int((ok & (pt == CONVENTIONAL)).sum()),
+            "predicted_hybrid": int((ok & (pt == HYBRID_P2)).sum()),
+            "unsupported": {str(k): int(v) for k, v in kinds.value_counts().sort_index().items()},
+            "skipped": int((~ok & ~status.str.startswith(UNSUPPORTED + ":")).sum())}
+
+
 def scatter_plot(df: pd.DataFrame, path: Path) -> None:
     """Predicted vs measured mpg, one panel per cycle, coloured by family, with 1:1 and
     +/-10 % lines."""
@@ -112,7 +155,10 @@ def scatter_plot(df: pd.DataFrame, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(15, 5.2))
-    colours = {"automatic": "tab:blue", "cvt": "tab:green", "dct": "tab:orange", "manual": "tab:red"}
+    colours = {"automatic": "tab:blue", "cvt": "tab:green", "dct": "tab:orange", "manual": "tab:red",
+               "hybrid (P2)": "tab:purple"}
+    if "powertrain" in df:
+        df = df.assign(family=np.where(df["powertrain"] == HYBRID_P2, "hybrid (P2)", df["family"]))
     titles = {"udds": "warm UDDS", "hwy": "HWFET", "us06": "US06"}
     for ax, (name, pcol, mcol) in zip(axes, CYCLES):
         ok = df[f"err_{name}_pct"].notna()
@@ -217,6 +263,7 @@ def run_compare(predictions: str | Path, testcar: str | Path, report: str | Path
     stats = error_statistics(df)
     stats["rows"] = {"predictions": int(len(pred)), "predicted_ok": int(pred["status"].map(is_ok).sum()),
                      "matched_in_testcar": int(df["exclusion"].notna().sum())}
+    stats["coverage"] = coverage(df)
     if published is not None and "pred_0_60_mph_s" in pred.columns:
         stats["performance"] = performance_comparison(pred, read_published(published))
     if cv_folds:

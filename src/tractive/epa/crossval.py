@@ -108,7 +108,7 @@ def cross_validate(testcar, k: int, calibrated, assumptions, compare_fn: Callabl
         for name, value in settings.items():
             a = with_setting(a, name, value)
         out = cache_dir / f"cv-{candidate_tag(settings)}.csv"
-        run_predictions(testcar, out, jobs=jobs, assumptions=a, performance=False)
+        run_predictions(testcar, out, jobs=jobs, assumptions=a, performance=False, hybrids=False)
         tables.append(compare_fn(out))
     keys = [VEHICLE_ID, CONFIG]
     # rows are written in completion order: align every candidate on the configuration key

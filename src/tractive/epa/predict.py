@@ -23,8 +23,8 @@ from typing import Callable, Iterator
 import numpy as np
 
 from ..errors import InputError
-from .builder import (MANUAL, Assumptions, build_testcar_vehicle, manual_gear_limit, powertrain_limitation, rules_for,
-                      transmission_family)
+from .builder import (MANUAL, P2, Assumptions, build_testcar_vehicle, hybrid_architecture, manual_gear_limit,
+                      powertrain_limitation, rules_for, transmission_family, unsupported_reason)
 from .testcar import CONFIG, VEHICLE_ID, TestCarRecord, configurations, read_testcar
 
 CYCLES = (("udds", "pred_udds_mpg"), ("hwfet", "pred_hwy_mpg"), ("us06", "pred_us06_mpg"))
@@ -32,7 +32,12 @@ CYCLES = (("udds", "pred_udds_mpg"), ("hwfet", "pred_hwy_mpg"), ("us06", "pred_u
 #: the output columns, in order; the first six are the contract, the rest extras
 COLUMNS = (VEHICLE_ID, CONFIG, "pred_udds_mpg", "pred_hwy_mpg", "pred_us06_mpg", "status",
            "pred_0_60_mph_s", "pred_0_60_mph_rollout_s", "pred_quarter_mile_s", "make", "model", "vehicle_type", "transmission", "family", "gears", "drive", "displacement_l",
-           "cylinders", "rated_hp", "technology", "etw_lb", "revs_per_mile", "infeasible_steps", "traction_g", "elapsed_s")
+           "cylinders", "rated_hp", "technology", "etw_lb", "revs_per_mile", "infeasible_steps", "traction_g", "elapsed_s",
+           "powertrain", "soc_start", "soc_end_udds", "soc_end_hwy", "soc_end_us06")
+#: ``powertrain`` of a row: a conventional vehicle, or a parallel (P2) full hybrid
+CONVENTIONAL, HYBRID_P2 = "conventional", "hybrid-p2"
+#: the status of a record that the model cannot describe (a plug-in, a power-split hybrid)
+UNSUPPORTED = "unsupported"
 #: the status of a row predicted with a known limitation starts with this (then "; ...")
 OK = "ok"
 ROLLOUT_FT = 1.0   # US magazine convention: the first foot of travel is not timed
@@ -64,19 +69,33 @@ def _base_row(r: TestCarRecord) -> dict:
             "rated_hp": _fmt(r.rated_hp), "etw_lb": _fmt(r.etw_lb)}
 
 
-def predict_record(r: TestCarRecord, a: Assumptions = Assumptions(), performance: bool = True) -> dict:
+def models_record(r: TestCarRecord, hybrids: bool = True) -> bool:
+    """True when :func:`predict_record` builds and runs a vehicle for ``r``: a conventional
+    record, or (with ``hybrids``) a full hybrid the record allows to describe as a P2."""
+    return not r.exclusion or (hybrids and hybrid_architecture(r) == P2)
+
+
+def predict_record(r: TestCarRecord, a: Assumptions = Assumptions(), performance: bool = True,
+                   hybrids: bool = True) -> dict:
     """One output row for a configuration: predictions and ``status`` "ok" (or "ok; <known
-    limitation>"), or blank predictions and the reason it was skipped. Never raises for a
-    bad record. ``performance=False`` skips the WOT run (fuel economy only)."""
+    limitation>"), or blank predictions and the reason it was skipped ("skipped: ...") or
+    cannot be described ("unsupported: ..."). Never raises for a bad record.
+    ``performance=False`` skips the WOT run (fuel economy only). ``hybrids``: full hybrids
+    with a stepped gearbox are predicted as P2 hybrids (DP over the battery's charge,
+    charge-sustaining: SOC at the end within ``hybrid_soc_tolerance`` of the start);
+    False skips them as before."""
     from ..optimize import solve
     from ..reverse import DemandOptions, demand
     from ..cycles import get_cycle
 
     t0 = time.perf_counter()
     row = _base_row(r)
-    if r.exclusion:
-        row["status"] = f"skipped: {r.exclusion}"
+    if not models_record(r, hybrids):
+        why = unsupported_reason(r)
+        row["status"] = f"{UNSUPPORTED}: {why}" if why else f"skipped: {r.exclusion}"
         return row
+    hybrid = bool(r.exclusion)
+    row["powertrain"] = HYBRID_P2 if hybrid else CONVENTIONAL
     try:
         veh = build_testcar_vehicle(r, a)
     except InputError as exc:
@@ -89,8 +108,12 @@ def predict_record(r: TestCarRecord, a: Assumptions = Assumptions(), performance
     p = veh.spec.engine.parametric
     row["technology"] = p.technology
     row["revs_per_mile"] = _fmt(veh.driveline.wheels.revs_per_mile, 1)
-    rules = rules_for(veh, a)
+    rules = rules_for(veh, a, transmission_family(r.transmission) if hybrid else None)
     limitation = powertrain_limitation(r)
+    if hybrid:
+        limitation = (f"P2 hybrid, motor {a.hybrid_motor_kw:g} kW and battery {a.hybrid_battery_kwh:g} kWh (class "
+                      "defaults); no WOT prediction (the forward model has no electric path)")
+        performance = False
     row["traction_g"] = _fmt(veh.spec.vehicle.driven_axle_load_fraction * veh.spec.vehicle.tire_road_friction)
     opts = DemandOptions(min_map_kpa=a.min_map_kpa, decel_fuel_cutoff=a.decel_fuel_cutoff,
                          dfco_min_rpm=a.dfco_min_rpm, idle_in_drive=a.idle_in_drive_drag)
@@ -100,18 +123,21 @@ def predict_record(r: TestCarRecord, a: Assumptions = Assumptions(), performance
             table = demand(veh, get_cycle(cycle), opts)
             if veh.gearbox.kind == MANUAL:
                 table = manual_schedule_table(table, veh.n_gears, a)
-            sol = solve(table, rules)
-            m = sol.mpg
+            if hybrid:
+                m, n_bad = _hybrid_cycle(table, veh, rules, a, cycle, col, row)
+            else:
+                sol = solve(table, rules)
+                m, n_bad = sol.mpg, int(np.count_nonzero(sol.reason != 0))
             if not np.isfinite(m) or m <= 0:
                 raise ValueError(f"{cycle}: no finite fuel economy")
             row[col] = _fmt(m)
-            infeasible += int(np.count_nonzero(sol.reason != 0))
+            infeasible += n_bad
     except InputError as exc:
         row["status"] = f"skipped: {exc.message}"
-        return {k: v for k, v in row.items() if not k.startswith("pred_")}
+        return {k: v for k, v in row.items() if not k.startswith(("pred_", "soc_"))}
     except Exception as exc:  # noqa: BLE001
         row["status"] = f"skipped: prediction failed: {type(exc).__name__}: {exc}"
-        return {k: v for k, v in row.items() if not k.startswith("pred_")}
+        return {k: v for k, v in row.items() if not k.startswith(("pred_", "soc_"))}
     row["infeasible_steps"] = infeasible
     try:
         if performance:
@@ -121,6 +147,21 @@ def predict_record(r: TestCarRecord, a: Assumptions = Assumptions(), performance
     row["status"] = OK + (f"; {limitation}" if limitation else "")
     row["elapsed_s"] = _fmt(time.perf_counter() - t0)
     return row
+
+
+def _hybrid_cycle(table, veh, rules, a: Assumptions, cycle: str, col: str, row: dict) -> tuple[float, int]:
+    """mpg and infeasible steps of a P2 hybrid on one cycle (DP over gear x engine on/off x
+    charge, :func:`tractive.optimize.hybrid.solve_hybrid`); the start and end SOC go into
+    ``row``. A run that does not sustain the charge (end more than ``hybrid_soc_tolerance``
+    of the start away) raises ValueError: its mpg would not be a charge-sustaining figure."""
+    from ..optimize.hybrid import HybridOptions, solve_hybrid
+    sol = solve_hybrid(table, veh, rules, HybridOptions(soc_step=a.hybrid_soc_step))
+    z0, z1 = sol.soc_start, sol.soc_end
+    if not (np.isfinite(z0) and np.isfinite(z1)) or abs(z1 - z0) > a.hybrid_soc_tolerance * z0:
+        raise ValueError(f"{cycle}: charge not sustained (SOC {z0:.4f} -> {z1:.4f})")
+    row["soc_start"] = _fmt(z0, 5)
+    row["soc_end_" + col.removeprefix("pred_").removesuffix("_mpg")] = _fmt(z1, 5)
+    return sol.mpg, int(np.count_nonzero(sol.infeasible))
 
 
 def manual_schedule_table(table, n_gears: int, a: Assumptions = Assumptions()):
@@ -249,18 +290,20 @@ def _write_row(fh, row: dict) -> None:
 
 
 def _worker(args):
-    r, a, perf = args
-    return predict_record(r, a, perf)
+    r, a, perf, hyb = args
+    return predict_record(r, a, perf, hyb)
 
 
 def run_predictions(testcar: str | Path, out: str | Path, *, jobs: int | None = None,
                     assumptions: Assumptions = Assumptions(), limit: int | None = None,
                     on_progress: Callable[[int, int, dict | None], None] | None = None, executor=None,
-                    performance: bool = True) -> dict:
+                    performance: bool = True, hybrids: bool = True) -> dict:
     """Predict every configuration of ``testcar`` into ``out`` (resumable).
 
     ``on_progress(done, total, row)`` is called once with ``row=None`` before work starts
-    and after each finished row. Returns counts: total, already_done, ok, skipped.
+    and after each finished row. Returns counts: total, already_done, ok, skipped (which
+    includes ``unsupported``: records the model cannot describe, counted apart as well).
+    ``hybrids``: see :func:`predict_record` (the cross-validation's candidates run without).
 
     The output is locked for the run (a second run on it is refused); a resumed run must
     have the same test-car content and options (the fingerprint in ``OUT.run.json``).
@@ -280,6 +323,7 @@ def run_predictions(testcar: str | Path, out: str | Path, *, jobs: int | None = 
     with output_lock(out):
         fp = run_fingerprint(testcar, assumptions, limit)
         fp["assumptions"]["performance"] = bool(performance)     # the 0-60 columns change every row
+        fp["assumptions"]["hybrids"] = bool(hybrids)
         done = read_done_keys(out)
         resuming = out.exists() and out.stat().st_size > 0
         if resuming:
@@ -289,7 +333,7 @@ def run_predictions(testcar: str | Path, out: str | Path, *, jobs: int | None = 
         todo = [r for r in records if r.key not in done]
         total = len(records)
         n_done = total - len(todo)
-        counts = {"total": total, "already_done": n_done, "ok": 0, "skipped": 0}
+        counts = {"total": total, "already_done": n_done, "ok": 0, "skipped": 0, "unsupported": 0}
         if not resuming:
             write_text(fingerprint_path(out), json.dumps(fp, indent=1) + "\n")
             write_text(out, ",".join(COLUMNS) + "\n")
@@ -297,14 +341,16 @@ def run_predictions(testcar: str | Path, out: str | Path, *, jobs: int | None = 
             fh = out.open("a", encoding="utf-8", newline="")
         except OSError as exc:
             raise InputError(f"cannot write output: {exc.strerror}", file=str(out)) from None
-        heavy = [r for r in todo if not r.exclusion]
-        light = [r for r in todo if r.exclusion]       # excluded rows need no worker
+        heavy = [r for r in todo if models_record(r, hybrids)]
+        light = [r for r in todo if not models_record(r, hybrids)]       # excluded rows need no worker
         jobs = max(1, min(int(jobs or os.cpu_count() or 1), os.cpu_count() or 1))
         with fh:
             def finish(row):
                 nonlocal n_done
                 _write_row(fh, row)
                 counts["ok" if is_ok(row.get("status")) else "skipped"] += 1
+                if str(row.get("status", "")).startswith(UNSUPPORTED + ":"):
+                    counts["unsupported"] += 1
                 n_done += 1
                 if on_progress:
                     on_progress(n_done, total, row)
@@ -313,19 +359,20 @@ def run_predictions(testcar: str | Path, out: str | Path, *, jobs: int | None = 
                 if on_progress:
                     on_progress(n_done, total, None)
                 for r in light:
-                    finish(predict_record(r, assumptions, performance))
+                    finish(predict_record(r, assumptions, performance, hybrids))
                 with executor:
-                    for row in executor.map_unordered(_worker, [((r, assumptions, performance),) for r in heavy]):
+                    for row in executor.map_unordered(_worker, [((r, assumptions, performance, hybrids),) for r in heavy]):
                         finish(row)
             elif jobs == 1 or len(heavy) <= 1:
                 if on_progress:
                     on_progress(n_done, total, None)
                 for r in light + heavy:
-                    finish(predict_record(r, assumptions, performance))
+                    finish(predict_record(r, assumptions, performance, hybrids))
             else:
                 try:
                     _run_pool(heavy, light, assumptions, jobs, finish,
-                              (lambda: on_progress(n_done, total, None)) if on_progress else None, performance)
+                              (lambda: on_progress(n_done, total, None)) if on_progress else None, performance,
+                              hybrids)
                 except BrokenProcessPool:
                     from ..errors import RunError
                     raise RunError(f"a worker process died (killed, or out of memory); {n_done} of {total} rows "
@@ -334,7 +381,7 @@ def run_predictions(testcar: str | Path, out: str | Path, *, jobs: int | None = 
 
 
 def _run_pool(records: list[TestCarRecord], light: list[TestCarRecord], a: Assumptions, jobs: int, finish,
-              started: Callable[[], None] | None, perf: bool = True) -> None:
+              started: Callable[[], None] | None, perf: bool = True, hyb: bool = True) -> None:
     """Run ``records`` on a process pool, ``light`` ones in this process meanwhile.
 
     The first ``2 * jobs`` tasks are submitted, which starts every worker, before
@@ -351,13 +398,13 @@ def _run_pool(records: list[TestCarRecord], light: list[TestCarRecord], a: Assum
     pending = {}
     try:
         for r in it:
-            pending[ex.submit(_worker, (r, a, perf))] = r
+            pending[ex.submit(_worker, (r, a, perf, hyb))] = r
             if len(pending) >= 2 * jobs:
                 break
         if started:
             started()
         for r in light:
-            finish(predict_record(r, a, perf))
+            finish(predict_record(r, a, perf, hyb))
         while pending:
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in finished:
@@ -372,7 +419,7 @@ def _run_pool(records: list[TestCarRecord], light: list[TestCarRecord], a: Assum
                 finish(row)
                 nxt = next(it, None)
                 if nxt is not None:
-                    pending[ex.submit(_worker, (nxt, a, perf))] = nxt
+                    pending[ex.submit(_worker, (nxt, a, perf, hyb))] = nxt
     except BaseException:
         # interrupted: drop queued work and stop our workers now (rows written so far stay)
         for fut in pending:
