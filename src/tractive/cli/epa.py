@@ -28,7 +28,8 @@ def predict_cmd(
     limit: Optional[int] = typer.Option(None, "--limit", help="only the first N configurations"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
 ):
-    """Predict warm UDDS, HWFET and US06 mpg of every gasoline conventional configuration."""
+    """Predict warm UDDS, HWFET and US06 mpg of every gasoline conventional and P2-hybrid
+    configuration; plug-ins and power-split hybrids get an 'unsupported: ...' status with the reason."""
     from ..epa.builder import Assumptions
     from ..epa.predict import run_predictions
     from ..validate import input_file, integer, jobs_option
@@ -153,7 +154,8 @@ def compare_cmd(
                 t.add_row(grp[:32] if first else "", {"hwy": "hwfet"}.get(cyc, cyc), str(s["n"]), fmt(s, "median_abs_pct"),
                           fmt(s, "p90_abs_pct"), fmt(s, "median_bias_pct"))
                 first = False
-        con.print(t)
+        if t.row_count or key == "overall":
+            con.print(t)
         if key == "overall":
             cov = stats.get("coverage") or {}
             uns = cov.get("unsupported") or {}
@@ -183,7 +185,7 @@ def compare_cmd(
             text = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in c["settings"].items())
             con.print(f"fold {c['fold'] + 1}: {text or '(nothing fitted)'}")
     perf = stats.get("performance")
-    if perf and perf["rows"]:
+    if perf and perf["n"]:           # a subset without any published vehicle: no table of blanks
         t = Table(title=f"0-60 mph against published instrumented tests: n {perf['n']}, "
                         f"median |e| {perf['median_abs_pct']} %, median bias {perf['median_bias_pct']} %")
         for name, just in (("vehicle", "left"), ("source", "left"), ("convention", "left"), ("published s", "right"),
