@@ -15,7 +15,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import run_cli
+from conftest import epa_record, run_cli
 from tractive.epa import builder
 from tractive.epa.builder import Assumptions, build_testcar_vehicle, hybrid_architecture, vehicle_dict
 from tractive.epa.predict import HYBRID_P2, predict_record
@@ -25,13 +25,13 @@ from tractive.units import RPM_TO_RADPS
 from test_epa import CALIBRATION, needs_epa
 
 
+#: a compact hybrid's record fields (1.6 L, 6 gears) over the shared factory's sedan
+COMPACT = dict(displacement_l=1.6, rated_hp=104.0, gears=6.0, etw_lb=3375.0, axle_ratio=3.05, nv_ratio=32.5,
+               a_lbf=20.0, c_lbf_per_mph2=0.015)
+
+
 def record(**over) -> TestCarRecord:
-    base = dict(vehicle_id="X", config=0, csv_row=2, make="Acme", model="Sedan", vehicle_type="Car",
-                displacement_l=1.6, rated_hp=104.0, cylinders=4.0, transmission="Automatic", gears=6.0,
-                drive="F", etw_lb=3375.0, axle_ratio=3.05, nv_ratio=32.5, a_lbf=20.0, b_lbf_per_mph=0.1,
-                c_lbf_per_mph2=0.015)
-    base.update(over)
-    return TestCarRecord(**base)
+    return epa_record(**{**COMPACT, **over})
 
 
 HEV_EXCLUSION = "hybrid: city 61.4 mpg >= highway 55.0 mpg"
