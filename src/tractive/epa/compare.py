@@ -147,6 +147,16 @@ def coverage(df: pd.DataFrame) -> dict:
             "skipped": int((~ok & ~status.str.startswith(UNSUPPORTED + ":")).sum())}
 
 
+HYBRID_GROUP = "hybrid (P2)"
+
+
+def _hybrids_apart(df: pd.DataFrame) -> pd.DataFrame:
+    """The table with the P2 hybrids' ``family`` shown as their own group (plots, page)."""
+    if "powertrain" not in df:
+        return df
+    return df.assign(family=np.where(df["powertrain"] == HYBRID_P2, HYBRID_GROUP, df["family"]))
+
+
 def scatter_plot(df: pd.DataFrame, path: Path) -> None:
     """Predicted vs measured mpg, one panel per cycle, coloured by family, with 1:1 and
     +/-10 % lines."""
@@ -156,9 +166,8 @@ def scatter_plot(df: pd.DataFrame, path: Path) -> None:
 
     fig, axes = plt.subplots(1, 3, figsize=(15, 5.2))
     colours = {"automatic": "tab:blue", "cvt": "tab:green", "dct": "tab:orange", "manual": "tab:red",
-               "hybrid (P2)": "tab:purple"}
-    if "powertrain" in df:
-        df = df.assign(family=np.where(df["powertrain"] == HYBRID_P2, "hybrid (P2)", df["family"]))
+               HYBRID_GROUP: "tab:purple"}
+    df = _hybrids_apart(df)
     titles = {"udds": "warm UDDS", "hwy": "HWFET", "us06": "US06"}
     for ax, (name, pcol, mcol) in zip(axes, CYCLES):
         ok = df[f"err_{name}_pct"].notna()
@@ -284,6 +293,6 @@ def run_compare(predictions: str | Path, testcar: str | Path, report: str | Path
         write_frame_csv(df, d / "comparison.csv")
         write_json(d / "epa-compare.json", stats)
         from ..report.html import epa_page
-        epa_page(df, d / "epa-compare.html", REPORT_FILES[1:])
+        epa_page(_hybrids_apart(df), d / "epa-compare.html", REPORT_FILES[1:])
         stats["report"] = str(d)
     return stats
