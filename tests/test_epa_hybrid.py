@@ -195,3 +195,32 @@ def test_cli_predicts_hybrids_charge_sustaining_and_compare_reports_them_apart(h
     assert "hybrid (P2)" in p.stdout and "of which cvt" in p.stdout
     assert "1 hybrid (P2) configurations predicted" in " ".join(p.stdout.split())
     assert not math.isnan(stats["hybrid"]["udds"]["p90_abs_pct"])
+
+
+def test_compare_keeps_hybrids_out_of_the_conventional_groups_and_reads_old_files():
+    """A P2 row counts only in the hybrid section; a file from before the hybrids (no
+    ``powertrain`` column) still scores its conventional rows; coverage names every row."""
+    import pandas as pd
+
+    from tractive.epa.compare import comparison_table, coverage, error_statistics
+    from tractive.epa.testcar import CONFIG, VEHICLE_ID
+    meas = pd.DataFrame({VEHICLE_ID: ["C", "H", "P"], CONFIG: [0, 0, 0], "exclusion": ["", HEV_EXCLUSION,
+                                                                                      PLUG_IN_EXCLUSION],
+                         "meas_udds_mpg": [30.0, 60.0, 40.0], "meas_hwy_mpg": [40.0, 55.0, 45.0],
+                         "meas_us06_mpg": [np.nan] * 3, "vehicle_type": ["Car"] * 3, "transmission": ["Automatic"] * 3})
+    pred = pd.DataFrame({VEHICLE_ID: ["C", "H", "P"], CONFIG: [0, 0, 0], "pred_udds_mpg": [33.0, 57.0, np.nan],
+                         "pred_hwy_mpg": [38.0, 60.5, np.nan], "pred_us06_mpg": [np.nan] * 3,
+                         "status": ["ok", "ok; P2 hybrid", "unsupported: plug-in hybrid (x): y"],
+                         "powertrain": ["conventional", HYBRID_P2, ""], "family": ["automatic"] * 3})
+    st = error_statistics(comparison_table(pred, meas))
+    assert st["overall"]["udds"]["n"] == 1 and st["overall"]["udds"]["median_bias_pct"] == pytest.approx(10.0)
+    assert st["hybrid"]["udds"]["median_bias_pct"] == pytest.approx(-5.0)
+    assert st["hybrid"]["hwy"]["median_bias_pct"] == pytest.approx(10.0)
+    assert st["by_family"]["automatic"]["udds"]["n"] == 1          # the hybrid is not an automatic here
+    assert st["cvt"]["udds"]["n"] == 0 and st["cvt"]["udds"]["median_abs_pct"] is None
+    assert coverage(comparison_table(pred, meas)) == {"predicted_conventional": 1, "predicted_hybrid": 1,
+                                                      "unsupported": {"plug-in hybrid": 1}, "skipped": 0}
+    # an old file: no powertrain column; its (ok-looking) hybrid row must not enter any group
+    old = pred.drop(columns=["powertrain"]).assign(status=["ok", "ok", "skipped: hybrid: x"])
+    st = error_statistics(comparison_table(old, meas))
+    assert st["overall"]["udds"]["n"] == 1 and st["hybrid"]["udds"]["n"] == 0
