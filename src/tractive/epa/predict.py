@@ -341,7 +341,9 @@ def run_predictions(testcar: str | Path, out: str | Path, *, jobs: int | None = 
             fh = out.open("a", encoding="utf-8", newline="")
         except OSError as exc:
             raise InputError(f"cannot write output: {exc.strerror}", file=str(out)) from None
-        heavy = [r for r in todo if models_record(r, hybrids)]
+        # the hybrids' DP over the charge takes ~50x a conventional row: start them first so that
+        # no worker is left with one at the end (rows are written in completion order anyway)
+        heavy = sorted((r for r in todo if models_record(r, hybrids)), key=lambda r: not r.exclusion)
         light = [r for r in todo if not models_record(r, hybrids)]       # excluded rows need no worker
         jobs = max(1, min(int(jobs or os.cpu_count() or 1), os.cpu_count() or 1))
         with fh:
