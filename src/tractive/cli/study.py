@@ -102,6 +102,7 @@ def run_cmd(
         if progress is not None:
             progress.start()
             task = progress.add_task("study", total=state["total"], completed=state["done"], rate="")
+        import pandas  # noqa: F401 - the tables need it at the end; imported while the workers run
 
     def on_progress(done, total, n_run):
         state.update(done=done, total=total, run=n_run)

@@ -16,10 +16,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 from ..errors import InputError
 from ..ranges import RANGE_STOP_TOLERANCE, parse_values  # noqa: F401 (re-exported)
@@ -89,6 +91,7 @@ class TradeoffResult:
         return None if self.near_optimal is None else self.near_optimal["final_drive"]
 
     def to_dataframe(self) -> pd.DataFrame:
+        import pandas as pd       # only here: the study workers import this module for combined_mpg
         return pd.DataFrame(self.rows)
 
     def summary(self) -> dict:

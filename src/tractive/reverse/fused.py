@@ -35,6 +35,29 @@ from .table import ABOVE_FULL_LOAD, ABOVE_MAX_SPEED, BELOW_IDLE, OK, StateTable
 _MODE_CODE = {"open": 0, "slip": 1, "locked": 2}
 
 
+def _keep_freed_memory() -> None:
+    """Let glibc keep freed heap memory for reuse instead of returning it to the system at once.
+
+    Every reverse-model call allocates its table (a few MB) and frees the previous one; with
+    glibc's defaults the freed top of the heap is trimmed and the next table pays a page fault
+    per 4 KiB page on first write, which on this kind of machine cost more than the kernel.
+    Arrays up to 32 MB come from the heap and up to 64 MB of freed heap is kept. No effect
+    where glibc is not the allocator.
+    """
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):       # not glibc
+        return
+    m_trim_threshold, m_mmap_threshold = -1, -3
+    mallopt(m_mmap_threshold, 32 * 1024 * 1024)
+    mallopt(m_trim_threshold, 64 * 1024 * 1024)
+
+
+_keep_freed_memory()
+
+
 # ------------------------------------------------------------------ table lookups
 @njit(cache=True, error_model="numpy", inline="always")
 def _uniform(x, x0, inv_dx, v):
@@ -49,7 +72,7 @@ def _uniform(x, x0, inv_dx, v):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _uniform_row(x, x0, inv_dx, v, c):
-    """``_uniform`` on row ``c`` of a stack of tables (no array view made per lookup)."""
+    """``_uniform`` on row ``c`` of a stack of tables of equal length (no array view made per lookup)."""
     n = v.shape[1]
     f = (x - x0) * inv_dx
     f = min(max(f, 0.0), n - 1.0)
@@ -135,73 +158,72 @@ def _accessory_torque(n, acc):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _invert_open(n_t, t_t, cv):
-    """TorqueConverter.invert_open for one (turbine speed, torque): (engine speed, impeller torque)."""
+def _speed_ratio_open(n_t, t_t, cv, cvt):
+    """Speed ratio of the open converter at (turbine speed, torque): from K_T = N_t / sqrt|T_t|,
+    the drive or (in overrun, when the converter has one) the overrun branch."""
     kt = n_t / np.sqrt(abs(t_t))
     if not np.isfinite(kt):
         kt = 1e12
-    if cv.has_over and t_t < 0:
-        sr = _uniform(kt, cv.over_x0, cv.over_idx, cv.over_v)
-    else:
-        sr = _uniform(kt, cv.drive_x0, cv.drive_idx, cv.drive_v)
+    r = _OVER if (cv.has_over and t_t < 0) else _DRIVE
+    sr = _uniform_row(kt, cv.x0[r], cv.idx[r], cvt, r)
     if n_t <= 0:
         sr = cv.sr_min
+    return sr
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _invert_open(n_t, t_t, cv, cvt):
+    """TorqueConverter.invert_open for one (turbine speed, torque): (engine speed, impeller torque)."""
+    sr = _speed_ratio_open(n_t, t_t, cv, cvt)
     if sr > 0:
         n_e = n_t / sr
     else:
         n_e = 0.0
-    t_e = t_t / _uniform(sr, cv.tr_x0, cv.tr_idx, cv.tr_v)
+    t_e = t_t / _uniform_row(sr, cv.x0[_TR], cv.idx[_TR], cvt, _TR)
     if sr <= 0:
         n_e = cv.k_stall * np.sqrt(abs(t_e))
     return n_e, t_e
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _invert_open_speed(n_t, t_t, cv):
+def _invert_open_speed(n_t, t_t, cv, cvt):
     """The engine speed of :func:`_invert_open` alone (no impeller torque unless at stall)."""
-    kt = n_t / np.sqrt(abs(t_t))
-    if not np.isfinite(kt):
-        kt = 1e12
-    if cv.has_over and t_t < 0:
-        sr = _uniform(kt, cv.over_x0, cv.over_idx, cv.over_v)
-    else:
-        sr = _uniform(kt, cv.drive_x0, cv.drive_idx, cv.drive_v)
-    if n_t <= 0:
-        sr = cv.sr_min
+    sr = _speed_ratio_open(n_t, t_t, cv, cvt)
     if sr > 0:
         return n_t / sr
-    return cv.k_stall * np.sqrt(abs(t_t / _uniform(sr, cv.tr_x0, cv.tr_idx, cv.tr_v)))
+    return cv.k_stall * np.sqrt(abs(t_t / _uniform_row(sr, cv.x0[_TR], cv.idx[_TR], cvt, _TR)))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _converter_at_engine_speed(n_t, t_t_required, n_e, cv):
+def _converter_at_engine_speed(n_t, t_t_required, n_e, cv, cvt):
     """demand._converter_at_engine_speed: impeller torque at a fixed engine speed and brake power."""
     sr = n_t / max(n_e, 1.0)
     sr = min(max(sr, 0.0), cv.sr_max)
     sign = -1.0 if sr > 1.0 else 1.0
-    t_imp = sign * (n_e / _uniform(sr, cv.k_x0, cv.k_idx, cv.k_v)) ** 2
-    t_t_delivered = _uniform(sr, cv.tr_x0, cv.tr_idx, cv.tr_v) * t_imp
+    t_imp = sign * (n_e / _uniform_row(sr, cv.x0[_K], cv.idx[_K], cvt, _K)) ** 2
+    t_t_delivered = _uniform_row(sr, cv.x0[_TR], cv.idx[_TR], cvt, _TR) * t_imp
     brake = max(t_t_delivered - t_t_required, 0.0) * n_t * RPM_TO_RADPS
     return t_imp, brake
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _engine_side(n_e, tau_req, brake, is_open, eng, c, dfco, dfco_min_rpm, idle, feedback):
-    """demand._engine_side for one moving state: limits, fuel, feasibility (eqs. 4-18, 4-19)."""
-    tau_ct = _uniform_row(n_e, eng.ct_x0[c], eng.ct_idx[c], eng.ct_v, c)
+def _engine_side(n_e, tau_req, brake, is_open, ep, ct_v, fl_v, fu_v, c, dfco, dfco_min_rpm, idle, feedback):
+    """demand._engine_side for one moving state: limits, fuel, feasibility (eqs. 4-18, 4-19).
+    ``ep[c]``: engine configuration c's table origins and inverse spacings (``_ENGINE_PARAMS``)."""
+    tau_ct = _uniform_row(n_e, ep[c, _CT_X0], ep[c, _CT_IDX], ct_v, c)
     closed = tau_req < tau_ct
     if closed and feedback:          # without engine-braking feedback the brakes take no surplus
         brake = brake + (tau_ct - tau_req) * n_e * RPM_TO_RADPS
     tau_eng = max(tau_req, tau_ct)
-    tau_max = _uniform_row(n_e, eng.fl_x0[c], eng.fl_idx[c], eng.fl_v, c)
+    tau_max = _uniform_row(n_e, ep[c, _FL_X0], ep[c, _FL_IDX], fl_v, c)
     reason = OK
     if tau_req > tau_max:
         reason = ABOVE_FULL_LOAD
-    if n_e > eng.max_rpm[c]:
+    if n_e > ep[c, _MAX_RPM]:
         reason = ABOVE_MAX_SPEED
     if (not is_open) and n_e < idle - 1e-9:
         reason = BELOW_IDLE
-    fuel = _grid_layer(n_e, tau_eng, eng.fu_x0[c], eng.fu_idx[c], eng.fu_y0[c], eng.fu_idy[c], eng.fu_v, c)
+    fuel = _grid_layer(n_e, tau_eng, ep[c, _FU_X0], ep[c, _FU_IDX], ep[c, _FU_Y0], ep[c, _FU_IDY], fu_v, c)
     if dfco and closed and n_e >= dfco_min_rpm:
         fuel = 0.0
     frac = (tau_req - tau_ct) / (tau_max - tau_ct)
@@ -209,7 +231,7 @@ def _engine_side(n_e, tau_req, brake, is_open, eng, c, dfco, dfco_min_rpm, idle,
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _open_converter(n_t, tau_t, alpha, use_own_alpha, n_pre_prev, rdt, k, idle, i_eng, acc, eng, cv, feedback):
+def _open_converter(n_t, tau_t, alpha, use_own_alpha, n_pre_prev, rdt, k, idle, i_eng, acc, cv, cvt, feedback):
     """demand._open_converter for one (turbine speed, torque): returns (engine speed, impeller
     torque, brake power, engine speed before the closed-throttle fix).
 
@@ -220,39 +242,50 @@ def _open_converter(n_t, tau_t, alpha, use_own_alpha, n_pre_prev, rdt, k, idle, 
     engine speed before the fix and ``n_pre_prev`` (how the end-of-step speed is found).
     """
     brake = 0.0
-    n_e, t_imp = _invert_open(n_t, tau_t, cv)
+    n_e, t_imp = _invert_open(n_t, tau_t, cv, cvt)
     creep = n_e < idle
     if creep:
         n_e = idle
-        t_imp, brake = _converter_at_engine_speed(n_t, tau_t, idle, cv)
+        t_imp, brake = _converter_at_engine_speed(n_t, tau_t, idle, cv, cvt)
     n_pre = n_e
     if use_own_alpha:
         alpha = _step_rate(n_e, n_pre_prev, rdt, k) * RPM_TO_RADPS
     if feedback and not creep:
-        tau_ct = _uniform_row(n_e, eng.ct_x0[0], eng.ct_idx[0], eng.ct_v, 0)
+        ct_x0, ct_idx = cv.x0[_CT], cv.idx[_CT]        # the closed-throttle curve of engine configuration 0
+        tau_ct = _uniform_row(n_e, ct_x0, ct_idx, cvt, _CT)
         if t_imp + i_eng * alpha + _accessory_torque(n_e, acc) < tau_ct:
             n_o = n_e
             for _ in range(8):
-                t_avail = (_uniform_row(n_o, eng.ct_x0[0], eng.ct_idx[0], eng.ct_v, 0)
+                t_avail = (_uniform_row(n_o, ct_x0, ct_idx, cvt, _CT)
                            - _accessory_torque(n_o, acc) - i_eng * alpha)
                 sr_guess = n_t / max(n_o, 1.0)
-                t_t_eff = max(tau_t, _uniform(sr_guess, cv.tr_x0, cv.tr_idx, cv.tr_v) * t_avail)
-                n_new = max(_invert_open_speed(n_t, t_t_eff, cv), idle)
+                t_t_eff = max(tau_t, _uniform_row(sr_guess, cv.x0[_TR], cv.idx[_TR], cvt, _TR) * t_avail)
+                n_new = max(_invert_open_speed(n_t, t_t_eff, cv, cvt), idle)
                 done = abs(n_new - n_o) <= 1e-13 * n_o      # converged: further passes change nothing
                 n_o = n_new
                 if done:
                     break
             # the converter relation is the final word: impeller torque from (N_e / K(SR))^2
             n_e = n_o
-            t_imp, brake = _converter_at_engine_speed(n_t, tau_t, n_o, cv)
+            t_imp, brake = _converter_at_engine_speed(n_t, tau_t, n_o, cv, cvt)
+    # a use of the table stack on every path to the end: numba then holds one reference to it for
+    # the whole kernel instead of counting references on each branch (atomic operations, ~7 %)
+    n_pre += 0.0 * cvt.shape[0]
     return n_e, t_imp, brake, n_pre
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _coupled_engine_speed(mode, has_conv, n_t, tau_t, g, idle, slip_const, slip_x, slip_y):
-    """demand._coupled_engine_speed_rpm (moving): locked, converter slip, DCT launch clutch."""
+def _slip_rpm(n_t, slip_const, slip_x, slip_y):
+    """TorqueConverter.slip_speed_rpm: the controlled slip, constant or a table over turbine speed."""
+    if slip_x.size == 0:
+        return slip_const
+    return _interp(n_t, slip_x, slip_y)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _coupled_engine_speed(mode, has_conv, n_t, tau_t, g, idle, slip):
+    """demand._coupled_engine_speed_rpm (moving): locked, converter slip (``slip`` rpm), DCT launch clutch."""
     if mode == 1:
-        slip = slip_const if slip_x.size == 0 else _interp(n_t, slip_x, slip_y)
         return max(n_t + slip, 0.0) if tau_t >= 0 else max(n_t - slip, 0.0)
     if not has_conv and n_t < idle and g < 2:
         return idle          # no converter: the launch clutch holds idle below it in gears 1-2
@@ -262,8 +295,8 @@ def _coupled_engine_speed(mode, has_conv, n_t, tau_t, g, idle, slip_const, slip_
 # ------------------------------------------------------------------ the kernel
 @njit(cache=True, error_model="numpy")
 def _kernel(tau_o, w_o, a_o, half_dt, inv_dt, moving_t, moving_end_t, ratios, gb_eff, gb_inertia, gb_spin_c,
-            gb_spin_k, gb_static, modes, cv, has_conv, slip_const, slip_x, slip_y, i_eng, idle, acc, eng, n_cyl,
-            dfco, dfco_min_rpm, feedback, st_fuel, st_tau, st_tmax, st_frac,
+            gb_spin_k, gb_static, modes, cv, cvt, has_conv, slip_const, slip_x, slip_y, i_eng, idle, acc, ep, ct_v, fl_v,
+            fu_v, n_cyl, dfco, dfco_min_rpm, feedback, st_fuel, st_tau, st_tmax, st_frac,
             fuel, n_e_out, n_end_out, tau_eng_out, tau_req_out, n_t_out, tau_t_out, frac_out, brake_out,
             reason_out, tmax_out):
     """Fill the StateTable arrays (T, S) step by step; state s = cylinder * (G M) + mode * G + gear.
@@ -272,6 +305,10 @@ def _kernel(tau_o, w_o, a_o, half_dt, inv_dt, moving_t, moving_end_t, ratios, gb
     step's acceleration; each state's engine speed is its coupling at the step-mean turbine
     speed (operating point) and at the step's end (for the engine-inertia term, whose
     acceleration is the backward difference of the end speeds of the same state).
+
+    Component tables come as plain arrays and tuples of scalars (``cv``, ``acc``; ``ep`` a
+    2-D array), never as tuples holding arrays: numba reference-counts every array it takes
+    out of a tuple inside the loop, which cost more than the physics.
     """
     n_steps = tau_o.size
     n_g = ratios.size
@@ -296,6 +333,9 @@ def _kernel(tau_o, w_o, a_o, half_dt, inv_dt, moving_t, moving_end_t, ratios, gb
             tau_t = tau_in + gb_inertia[g] * a_in + spin
             if has_conv:
                 tau_t += cv.turbine_inertia * a_in
+            # the converter clutch's slip at the step's mean and end turbine speeds (slip mode)
+            slip_mean = _slip_rpm(n_t, slip_const, slip_x, slip_y)
+            slip_end = _slip_rpm(n_t_end, slip_const, slip_x, slip_y)
             for m in range(n_m):
                 j = m * n_g + g
                 for c in range(n_cyl):
@@ -325,26 +365,25 @@ def _kernel(tau_o, w_o, a_o, half_dt, inv_dt, moving_t, moving_end_t, ratios, gb
                     end_pre_prev[j] = idle
                 elif mode == 0:
                     n_end, _t, _b, n_pre = _open_converter(n_t_end, tau_t, 0.0, True, end_pre_prev[j], rdt, k,
-                                                           idle, i_eng, acc, eng, cv, feedback)
+                                                           idle, i_eng, acc, cv, cvt, feedback)
                     end_pre_prev[j] = n_pre
                 else:
-                    n_end = _coupled_engine_speed(mode, has_conv, n_t_end, tau_t, g, idle, slip_const, slip_x,
-                                                  slip_y)
+                    n_end = _coupled_engine_speed(mode, has_conv, n_t_end, tau_t, g, idle, slip_end)
                 # ... gives the engine's acceleration over the step (eq. 2-21, inertia term)
                 alpha = _step_rate(n_end, end_prev[j], rdt, k) * RPM_TO_RADPS
                 end_prev[j] = n_end
                 # and at the step-mean turbine speed the operating point
                 if mode == 0:
                     n_e, t_imp, brake, _p = _open_converter(n_t, tau_t, alpha, False, 0.0, rdt, k, idle, i_eng,
-                                                            acc, eng, cv, feedback)
+                                                            acc, cv, cvt, feedback)
                 else:
-                    n_e = _coupled_engine_speed(mode, has_conv, n_t, tau_t, g, idle, slip_const, slip_x, slip_y)
+                    n_e = _coupled_engine_speed(mode, has_conv, n_t, tau_t, g, idle, slip_mean)
                     t_imp = tau_t
                 tau_r = t_imp + i_eng * alpha + _accessory_torque(n_e, acc)      # eq. 2-21 (inverted)
                 for c in range(n_cyl):
                     s = c * half + j
-                    f, te, b, rs, fr, tm = _engine_side(n_e, tau_r, brake, mode == 0, eng, c, dfco, dfco_min_rpm,
-                                                        idle, feedback)
+                    f, te, b, rs, fr, tm = _engine_side(n_e, tau_r, brake, mode == 0, ep, ct_v, fl_v, fu_v, c, dfco,
+                                                        dfco_min_rpm, idle, feedback)
                     n_e_out[k, s] = n_e
                     n_end_out[k, s] = n_end
                     fuel[k, s] = f
@@ -357,52 +396,65 @@ def _kernel(tau_o, w_o, a_o, half_dt, inv_dt, moving_t, moving_end_t, ratios, gb
 
 
 # ------------------------------------------------------------------ packing the components
-ConverterTables = namedtuple("ConverterTables", [
-    "drive_x0", "drive_idx", "drive_v", "has_over", "over_x0", "over_idx", "over_v", "sr_min", "sr_max",
-    "tr_x0", "tr_idx", "tr_v", "k_x0", "k_idx", "k_v", "k_stall", "turbine_inertia"])
-EngineTables = namedtuple("EngineTables", [
-    "ct_x0", "ct_idx", "ct_v", "fl_x0", "fl_idx", "fl_v", "fu_x0", "fu_idx", "fu_y0", "fu_idy", "fu_v", "max_rpm"])
+#: rows of the open converter's table stack: K_T -> SR (drive, overrun), SR -> torque ratio,
+#: SR -> K, and the closed-throttle torque of engine configuration 0 (for the fixed point)
+_DRIVE, _OVER, _TR, _K, _CT = 0, 1, 2, 3, 4
+#: the converter's scalars; ``x0`` and ``idx`` (1 / spacing) are per row of the table stack
+ConverterTables = namedtuple("ConverterTables", ["x0", "idx", "has_over", "sr_min", "sr_max", "k_stall",
+                                                 "turbine_inertia"])
+#: columns of the engine parameter array ``ep`` (one row per engine configuration)
+_CT_X0, _CT_IDX, _FL_X0, _FL_IDX, _FU_X0, _FU_IDX, _FU_Y0, _FU_IDY, _MAX_RPM = range(9)
 
-_NO_TABLE = np.zeros(2)
+_NO_TABLES = np.zeros((5, 2))
 
 
-def _converter_tables(conv) -> ConverterTables:
+def _stack(tables) -> np.ndarray:
+    """Uniform tables as the rows of one array; a shorter one is padded with its last value, which
+    its clamped lookup returns beyond its end anyway."""
+    n = max(t.values.size for t in tables)
+    out = np.empty((len(tables), n))
+    for r, t in enumerate(tables):
+        out[r, :t.values.size] = t.values
+        out[r, t.values.size:] = t.values[-1]
+    return out
+
+
+def _converter_tables(conv, closed_throttle) -> tuple[ConverterTables, np.ndarray]:
+    """The open converter's scalars and its (5, N) stack of uniform tables (rows ``_DRIVE`` ...
+    ``_CT``; ``closed_throttle`` is engine configuration 0's closed-throttle curve)."""
     if conv is None:
-        z = _NO_TABLE
-        return ConverterTables(0.0, 1.0, z, False, 0.0, 1.0, z, 0.0, 1.0, 0.0, 1.0, z, 0.0, 1.0, z, 0.0, 0.0)
-    cached = conv._inv.get("fused")
-    if cached is not None:
-        return cached
+        return ConverterTables((0.0,) * 5, (1.0,) * 5, False, 0.0, 1.0, 0.0, 0.0), _NO_TABLES
     inv = conv._inv
-    drive, k, tr = inv["drive_fn"], inv["k"], inv["tr"]
-    over = inv.get("over_fn")
-    has_over = inv["over"] is not None
-    ov = over if has_over else drive
-    t = ConverterTables(drive.x0, 1.0 / drive.dx, drive.values, has_over, ov.x0, 1.0 / ov.dx, ov.values,
-                        float(inv["drive"][1][0]), float(conv.speed_ratio[-1]), tr.x0, 1.0 / tr.dx, tr.values,
-                        k.x0, 1.0 / k.dx, k.values, float(conv.k_factor(0.0)), float(conv.turbine_inertia_kg_m2))
-    conv._inv["fused"] = t
-    return t
+    if "fused" not in inv:
+        drive, k, tr = inv["drive_fn"], inv["k"], inv["tr"]
+        ov = inv["over_fn"] if inv["over"] is not None else drive
+        inv["fused"] = ((drive, ov, tr, k), (float(inv["drive"][1][0]), float(conv.speed_ratio[-1]),
+                                             float(conv.k_factor(0.0)), float(conv.turbine_inertia_kg_m2)))
+    tables, (sr_min, sr_max, k_stall, inertia) = inv["fused"]
+    rows = (*tables, closed_throttle)
+    return (ConverterTables(tuple(float(r.x0) for r in rows), tuple(1.0 / r.dx for r in rows),
+                            inv["over"] is not None, sr_min, sr_max, k_stall, inertia), _stack(rows))
 
 
-def _engine_tables(engines, min_map: float) -> EngineTables:
+def _engine_tables(engines, min_map: float):
+    """Per engine configuration: the parameter array ``ep`` (C, 9) and the closed-throttle,
+    full-load and fuel tables stacked over configurations."""
     cts = [e._closed_curve(min_map) for e in engines]
     fls = [e._full_load for e in engines]
     fus = [e.fuel_grid for e in engines]
-    f64 = lambda xs: np.array(xs, dtype=np.float64)   # noqa: E731
-    return EngineTables(
-        f64([c.x0 for c in cts]), f64([1.0 / c.dx for c in cts]), np.stack([c.values for c in cts]),
-        f64([c.x0 for c in fls]), f64([1.0 / c.dx for c in fls]), np.stack([c.values for c in fls]),
-        f64([g.x0 for g in fus]), f64([1.0 / g.dx for g in fus]), f64([g.y0 for g in fus]), f64([1.0 / g.dy for g in fus]),
-        np.stack([g.values for g in fus]), f64([e.max_rpm for e in engines]))
+    if len({g.values.shape for g in fus}) > 1:
+        raise ValueError("engine configurations with fuel grids of different sizes")   # pragma: no cover
+    ep = np.array([[c.x0, 1.0 / c.dx, f.x0, 1.0 / f.dx, g.x0, 1.0 / g.dx, g.y0, 1.0 / g.dy, e.max_rpm]
+                   for c, f, g, e in zip(cts, fls, fus, engines)], dtype=np.float64)
+    return ep, _stack(cts), _stack(fls), np.stack([g.values for g in fus])
 
 
-def _accessory_params(acc) -> np.ndarray:
+def _accessory_params(acc) -> tuple[float, float, float, float]:
     """Accessories.torque_nm's parameters for the kernel: alternator W, drag c + c1 krpm + c2 krpm^2."""
     c0 = acc.power_steering_nm + (acc.ac_nm if acc.ac_on else 0.0) + acc.fan_nm
     c1 = acc.power_steering_nm_per_krpm + (acc.ac_nm_per_krpm if acc.ac_on else 0.0)
-    return np.array([acc.alternator_current_a * acc.alternator_voltage_v / acc.alternator_efficiency,
-                     c0, c1, acc.fan_nm_per_krpm2], dtype=np.float64)
+    return (float(acc.alternator_current_a * acc.alternator_voltage_v / acc.alternator_efficiency),
+            float(c0), float(c1), float(acc.fan_nm_per_krpm2))
 
 
 def _standstill_values(vehicle, engines, min_map, opt):
@@ -482,9 +534,9 @@ def demand_fused(vehicle, cycle, options=None) -> StateTable:
     _kernel(tau_o, w_o, a_o, half_dt, inv_dt, ~standstill, cycle.speed_mps > 0.0,
             np.asarray(gb.ratios, dtype=np.float64), gb_eff, np.asarray(gb.inertia_kg_m2, dtype=np.float64),
             float(gb.spin_loss_nm), float(gb.spin_loss_nm_per_krpm), _gearbox_static_torque(gb, tau_o, w_o),
-            modes, _converter_tables(conv), conv is not None, slip_const, slip_x, slip_y,
+            modes, *_converter_tables(conv, eng._closed_curve(min_map)), conv is not None, slip_const, slip_x, slip_y,
             float(vehicle.engine_side_inertia_kg_m2), float(eng.idle_rpm), _accessory_params(vehicle.accessories),
-            _engine_tables(engines, min_map), len(engines), bool(opt.decel_fuel_cutoff), float(opt.dfco_min_rpm),
+            *_engine_tables(engines, min_map), len(engines), bool(opt.decel_fuel_cutoff), float(opt.dfco_min_rpm),
             bool(getattr(opt, "engine_braking_feedback", True)),
             st[0], st[1], st[2], st[3],
             a["fuel_g_per_s"], a["engine_speed_rpm"], a["engine_speed_end_rpm"], a["engine_torque_nm"], a["required_torque_nm"],

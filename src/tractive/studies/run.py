@@ -164,9 +164,17 @@ def run_study(study: Study, out, executor, *, batch_size: int | None = None,
     n_done, n_run = len(done), 0
     try:
         with executor:
-            work = [(study, b) for b in batches(todo, executor.workers, batch_size)]
             if on_progress:
                 on_progress(n_done, total, 0)
+            if todo and getattr(executor, "kind", "") == "local" and executor.workers > 1 and len(todo) > 1:
+                # the first configuration runs here, before the pool forks: the workers inherit its
+                # numba dispatchers (reverse model, DP, WOT), cycles and imports instead of each paying them
+                rows = evaluate_batch(study, todo[:1])
+                store.commit(rows)
+                n_done, n_run, todo = n_done + 1, n_run + 1, todo[1:]
+                if on_progress:
+                    on_progress(n_done, total, n_run)
+            work = [(study, b) for b in batches(todo, executor.workers, batch_size)]
             for rows in executor.map_unordered(evaluate_batch, work, started=started):
                 store.commit(rows)
                 n_done += len(rows)
