@@ -20,10 +20,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import epa_record
 from tractive.epa import builder
 from tractive.epa.builder import Assumptions, build_testcar_vehicle, rules_for, vehicle_dict
 from tractive.epa.predict import COLUMNS, predict_record
-from tractive.epa.testcar import TestCarRecord, configurations, read_testcar, warm_udds_mpg
+from tractive.epa.testcar import configurations, read_testcar, warm_udds_mpg
 from tractive.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -133,13 +134,7 @@ def test_missing_columns_and_not_a_csv(tmp_path):
 
 
 # ----------------------------------------------------------------------------- builder
-def record(**over) -> TestCarRecord:
-    base = dict(vehicle_id="X", config=0, csv_row=2, make="Acme", model="Sedan", vehicle_type="Car",
-                displacement_l=2.0, rated_hp=190.0, cylinders=4.0, transmission="Automatic", gears=8.0,
-                drive="F", etw_lb=3500.0, axle_ratio=3.2, nv_ratio=24.0, a_lbf=30.0, b_lbf_per_mph=0.1,
-                c_lbf_per_mph2=0.02)
-    base.update(over)
-    return TestCarRecord(**base)
+record = epa_record
 
 
 def test_nv_ratio_sets_tire_size_and_top_gear_speed():
@@ -255,7 +250,7 @@ def assert_one_line_error(proc, *needles):
 
 @pytest.fixture(scope="module")
 def subset_csv(tmp_path_factory):
-    """Six configurations of the calibration file (one per transmission family, a hybrid, and
+    """Six configurations of the calibration file (one per transmission family, a plug-in hybrid, and
     one with its axle ratio blanked out), written with BOM and the published columns."""
     if not CALIBRATION.exists():
         pytest.skip(f"EPA Test Car List not found at {CALIBRATION} (shared data absent)")
@@ -294,7 +289,7 @@ def test_cli_predict_subset_resume_and_compare(subset_csv, tmp_path):
         r = by_key[key]
         assert r["status"] == "ok", r
         assert all(0 < float(r[c]) < 150 for c in ("pred_udds_mpg", "pred_hwy_mpg", "pred_us06_mpg"))
-    assert by_key[pick[4]]["status"].startswith("skipped: hybrid")
+    assert by_key[pick[4]]["status"].startswith("unsupported: plug-in hybrid")   # the file's first hybrid
     assert by_key[pick[5]]["status"].startswith("skipped: absurd axle_ratio")
     assert by_key[pick[5]]["pred_udds_mpg"] == ""
 

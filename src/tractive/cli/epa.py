@@ -28,7 +28,8 @@ def predict_cmd(
     limit: Optional[int] = typer.Option(None, "--limit", help="only the first N configurations"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
 ):
-    """Predict warm UDDS, HWFET and US06 mpg of every gasoline conventional configuration."""
+    """Predict warm UDDS, HWFET and US06 mpg of every gasoline conventional and P2-hybrid
+    configuration; plug-ins and power-split hybrids get an 'unsupported: ...' status with the reason."""
     from ..epa.builder import Assumptions
     from ..epa.predict import run_predictions
     from ..validate import input_file, integer, jobs_option
@@ -83,8 +84,10 @@ def predict_cmd(
         if progress is not None and task is not None:
             progress.stop()
     elapsed = time.perf_counter() - t0
+    skipped = counts["skipped"] - counts.get("unsupported", 0)
     sys.stderr.write(f"{counts['total']} configurations: {counts['already_done']} already done, "
-                     f"{counts['ok']} predicted, {counts['skipped']} skipped; {elapsed:.1f} s -> {out}\n")
+                     f"{counts['ok']} predicted, {counts.get('unsupported', 0)} unsupported, {skipped} skipped; "
+                     f"{elapsed:.1f} s -> {out}\n")
 
 
 @epa_app.command("compare")
@@ -140,7 +143,8 @@ def compare_cmd(
         for name, just in (("group", "left"), ("cycle", "left"), ("n", "right"), ("median |e|", "right"),
                            ("p90 |e|", "right"), ("median bias", "right")):
             t.add_column(name, justify=just)
-        groups = {"all": stats["overall"]} if key == "overall" else stats[key]
+        groups = ({"conventional": stats["overall"], "  of which cvt": stats.get("cvt", {}),
+                   "hybrid (P2)": stats.get("hybrid", {})} if key == "overall" else stats[key])
         for grp, per in groups.items():
             first = True
             for cyc in ("udds", "hwy", "us06"):
@@ -150,7 +154,16 @@ def compare_cmd(
                 t.add_row(grp[:32] if first else "", {"hwy": "hwfet"}.get(cyc, cyc), str(s["n"]), fmt(s, "median_abs_pct"),
                           fmt(s, "p90_abs_pct"), fmt(s, "median_bias_pct"))
                 first = False
-        con.print(t)
+        if t.row_count or key == "overall":
+            con.print(t)
+        if key == "overall":
+            cov = stats.get("coverage") or {}
+            uns = cov.get("unsupported") or {}
+            con.print(f"coverage: {cov.get('predicted_conventional', 0)} conventional and "
+                      f"{cov.get('predicted_hybrid', 0)} hybrid (P2) configurations predicted; "
+                      f"{sum(uns.values())} unsupported"
+                      + (" (" + ", ".join(f"{n} {k}" for k, n in uns.items()) + ")" if uns else "")
+                      + f"; {cov.get('skipped', 0)} skipped")
     cvs = stats.get("cross_validated")
     if cvs:
         t = Table(title=f"cross-validated error in % of measured mpg ({cvs['folds']} folds by make and model, "
@@ -172,7 +185,7 @@ def compare_cmd(
             text = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in c["settings"].items())
             con.print(f"fold {c['fold'] + 1}: {text or '(nothing fitted)'}")
     perf = stats.get("performance")
-    if perf and perf["rows"]:
+    if perf and perf["n"]:           # a subset without any published vehicle: no table of blanks
         t = Table(title=f"0-60 mph against published instrumented tests: n {perf['n']}, "
                         f"median |e| {perf['median_abs_pct']} %, median bias {perf['median_bias_pct']} %")
         for name, just in (("vehicle", "left"), ("source", "left"), ("convention", "left"), ("published s", "right"),
