@@ -44,7 +44,7 @@ from ..units import RADPS_TO_RPM, RPM_TO_RADPS
 from ..vehicle.vehicle import Vehicle
 from .states import CONVERTER_MODES, StateSpace
 from .coupling import finish
-from .table import ABOVE_FULL_LOAD, ABOVE_MAX_SPEED, BELOW_IDLE, OK, StateTable
+from .table import ABOVE_FULL_LOAD, ABOVE_MAX_SPEED, BELOW_IDLE, OK, StateTable, hardware_fields
 
 
 @dataclass(frozen=True)
@@ -191,14 +191,7 @@ def demand_vectorised(vehicle: Vehicle, cycle, options: DemandOptions | None = N
         fuel_g_per_s=fuel, engine_speed_rpm=n_e, engine_torque_nm=tau_eng, required_torque_nm=tau_req,
         turbine_speed_rpm=n_tt, turbine_torque_nm=t_tt, torque_fraction=frac, brake_power_w=brake,
         reason=reason, full_load_torque_nm=tau_max, min_map_kpa=min_map, cylinder_window_ok=window_ok,
-        lock_gears=tuple(conv.lock_gears) if conv else (),
-        slip_gears=tuple(conv.slip_gears) if conv else (),
-        lock_enable_turbine_rpm=conv.lock_enable_turbine_rpm if conv else 0.0,
-        slip_enable_turbine_rpm=conv.slip_enable_turbine_rpm if conv else 0.0,
-        # a dual clutch's every shift passes through its overlap (clutch-slip) state
-        lock_to_lock_upshift=bool(conv.lock_to_lock_upshift) if conv else getattr(vehicle, "clutch", None) is None,
-        deactivation_min_dwell_s=vehicle.deactivation.min_dwell_s if vehicle.deactivation else 0.0,
-        vehicle_name=vehicle.name, mean_speed_mps=wd.mean_speed_mps, engine_speed_end_rpm=n_end_all)
+        mean_speed_mps=wd.mean_speed_mps, **hardware_fields(vehicle), engine_speed_end_rpm=n_end_all)
     return finish(table, vehicle, opt)       # DCT clutch slip, deactivation slip and window
 
 

@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit
 
 from ..units import RADPS_TO_RPM, RPM_TO_RADPS
-from .table import ABOVE_FULL_LOAD, ABOVE_MAX_SPEED, BELOW_IDLE, OK, StateTable
+from .table import ABOVE_FULL_LOAD, ABOVE_MAX_SPEED, BELOW_IDLE, OK, StateTable, hardware_fields
 
 _MODE_CODE = {"open": 0, "slip": 1, "locked": 2}
 
@@ -60,19 +60,9 @@ _keep_freed_memory()
 
 # ------------------------------------------------------------------ table lookups
 @njit(cache=True, error_model="numpy", inline="always")
-def _uniform(x, x0, inv_dx, v):
-    """UniformTable1D: clamped linear lookup on a uniform grid (``inv_dx`` = 1 / spacing)."""
-    n = v.size
-    f = (x - x0) * inv_dx
-    f = min(max(f, 0.0), n - 1.0)
-    i = min(int(f), n - 2)
-    t = f - i
-    return v[i] + (v[i + 1] - v[i]) * t
-
-
-@njit(cache=True, error_model="numpy", inline="always")
 def _uniform_row(x, x0, inv_dx, v, c):
-    """``_uniform`` on row ``c`` of a stack of tables of equal length (no array view made per lookup)."""
+    """UniformTable1D on row ``c`` of a stack of equal-length tables: clamped linear lookup
+    (``inv_dx`` = 1 / spacing; indexing the stack makes no array view per lookup)."""
     n = v.shape[1]
     f = (x - x0) * inv_dx
     f = min(max(f, 0.0), n - 1.0)
@@ -95,23 +85,6 @@ def _grid_layer(x, y, x0, inv_dx, y0, inv_dy, v, c):
     ty = fy - j
     a = v[c, i, j] + (v[c, i + 1, j] - v[c, i, j]) * tx
     b = v[c, i, j + 1] + (v[c, i + 1, j + 1] - v[c, i, j + 1]) * tx
-    return a + (b - a) * ty
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _grid(x, y, x0, inv_dx, y0, inv_dy, v):
-    """RegularGrid2D: clamped bilinear lookup on a regular grid (``inv_d*`` = 1 / spacing)."""
-    nx, ny = v.shape
-    fx = (x - x0) * inv_dx
-    fy = (y - y0) * inv_dy
-    fx = min(max(fx, 0.0), nx - 1.0)
-    fy = min(max(fy, 0.0), ny - 1.0)
-    i = min(int(fx), nx - 2)
-    j = min(int(fy), ny - 2)
-    tx = fx - i
-    ty = fy - j
-    a = v[i, j] + (v[i + 1, j] - v[i, j]) * tx
-    b = v[i, j + 1] + (v[i + 1, j + 1] - v[i, j + 1]) * tx
     return a + (b - a) * ty
 
 
@@ -548,13 +521,6 @@ def demand_fused(vehicle, cycle, options=None) -> StateTable:
         cycle_name=cycle.name, states=space, time_s=cycle.time_s, dt_s=dt, speed_mps=cycle.speed_mps,
         grade=cycle.grade, wheel_force_n=wd.force_n, wheel_power_w=wd.power_w, standstill=standstill,
         reason=reason, min_map_kpa=min_map, cylinder_window_ok=window_ok,
-        lock_gears=tuple(conv.lock_gears) if conv else (),
-        slip_gears=tuple(conv.slip_gears) if conv else (),
-        lock_enable_turbine_rpm=conv.lock_enable_turbine_rpm if conv else 0.0,
-        slip_enable_turbine_rpm=conv.slip_enable_turbine_rpm if conv else 0.0,
-        # a dual clutch's every shift passes through its overlap (clutch-slip) state
-        lock_to_lock_upshift=bool(conv.lock_to_lock_upshift) if conv else getattr(vehicle, "clutch", None) is None,
-        deactivation_min_dwell_s=vehicle.deactivation.min_dwell_s if vehicle.deactivation else 0.0,
-        vehicle_name=vehicle.name, mean_speed_mps=wd.mean_speed_mps, **arrays)
+        mean_speed_mps=wd.mean_speed_mps, **hardware_fields(vehicle), **arrays)
     from .coupling import finish
     return finish(table, vehicle, opt)       # DCT clutch slip, deactivation slip and window, as the reference

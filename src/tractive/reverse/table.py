@@ -128,3 +128,18 @@ class StateTable:
             "torque_fraction": self.torque_fraction[:, s], "brake_power_w": self.brake_power_w[:, s],
             "reason": [REASONS[int(r)] for r in self.reason[:, s]],
         })
+
+
+def hardware_fields(vehicle) -> dict:
+    """The StateTable fields that carry the vehicle's clutch hardware defaults to the rules
+    (converter enable gears and speeds, lock-to-lock upshifts, deactivation dwell)."""
+    conv = vehicle.converter
+    return dict(
+        lock_gears=tuple(conv.lock_gears) if conv else (),
+        slip_gears=tuple(conv.slip_gears) if conv else (),
+        lock_enable_turbine_rpm=conv.lock_enable_turbine_rpm if conv else 0.0,
+        slip_enable_turbine_rpm=conv.slip_enable_turbine_rpm if conv else 0.0,
+        # a dual clutch's every shift passes through its overlap (clutch-slip) state
+        lock_to_lock_upshift=bool(conv.lock_to_lock_upshift) if conv else getattr(vehicle, "clutch", None) is None,
+        deactivation_min_dwell_s=vehicle.deactivation.min_dwell_s if vehicle.deactivation else 0.0,
+        vehicle_name=vehicle.name)
