@@ -33,6 +33,13 @@ class InputError(ValueError):
         self.kind = kind
         super().__init__(self.__str__())
 
+    def in_file(self, file) -> "InputError":
+        """Name ``file`` as the error's file where it names none yet (the message follows)."""
+        if self.file is None and file is not None:
+            self.file = str(file)
+        self.args = (str(self),)
+        return self
+
     def __str__(self) -> str:  # one line, location first
         where = []
         if self.file:

@@ -226,10 +226,7 @@ def load_study(name_or_path: str | Path) -> Study:
     try:
         return _check(spec, text, source, base_dir)
     except InputError as exc:
-        if exc.file is None:
-            exc.file = source
-            exc.args = (str(exc),)
-        raise
+        raise exc.in_file(source)
 
 
 def _axis_values(name: str, value, text, source) -> tuple[float, ...]:

@@ -203,10 +203,7 @@ def build_vehicle(raw: dict, source: str | None = None, text: str | None = None)
     try:
         return _assemble(spec, raw, source, base_dir)
     except InputError as exc:
-        if exc.file is None:
-            exc.file = source
-            exc.args = (str(exc),)
-        raise
+        raise exc.in_file(source)
 
 
 def _fields_at(loc: tuple) -> list[str]:
@@ -444,9 +441,7 @@ def _build_engine(spec: VehicleFile, source, base_dir=None, notes: list | None =
             if exc.field and not exc.field.startswith("engine."):
                 exc.field = ("engine.parametric." if exc.field in ParametricEngineSpec.model_fields
                              else "engine.") + exc.field
-            exc.file = exc.file or source
-            exc.args = (str(exc),)
-            raise
+            raise exc.in_file(source)
         if e.min_map_kpa is not None:
             eng.default_min_map_kpa = e.min_map_kpa
         return eng
