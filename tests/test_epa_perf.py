@@ -109,6 +109,29 @@ def test_manual_gear_limit_follows_the_upshift_speeds():
     assert list(manual_gear_limit(mph * 0.44704, 5, a))[-1] == 5
 
 
+def test_manual_cruise_schedule_upshifts_earlier_than_the_acceleration_schedule():
+    a = Assumptions()
+    mph = np.array([20.0, 30.0, 38.0, 47.0])
+    accel = manual_gear_limit(mph * 0.44704, 6, a, np.full(4, 0.8))
+    cruise = manual_gear_limit(mph * 0.44704, 6, a, np.zeros(4))
+    assert list(accel) == list(manual_gear_limit(mph * 0.44704, 6, a))          # accelerating: as before
+    # steady speed: the upshift speeds times the share (0.78): 25 -> 19.5, 35 -> 27.3, 45 -> 35.1, 50 -> 39 mph
+    assert list(cruise) == [3, 4, 5, 6] and np.all(cruise > accel)
+    unscaled = dataclasses.replace(a, manual_cruise_upshift_share=1.0)
+    assert list(manual_gear_limit(mph * 0.44704, 6, unscaled, np.zeros(4))) == list(accel)
+
+
+def test_manual_cruise_schedule_raises_the_highway_prediction():
+    """HWFET is mostly steady driving: the cruise row (earlier upshifts, lower engine speeds) must
+    raise a manual's highway mpg over the acceleration row alone."""
+    r = record(transmission="Manual", gears=6, nv_ratio=38.0, axle_ratio=4.1)
+    cruise = predict_record(r, performance=False)
+    accel_only = predict_record(r, dataclasses.replace(Assumptions(), manual_cruise_upshift_share=1.0),
+                                performance=False)
+    assert is_ok(cruise["status"]) and is_ok(accel_only["status"])
+    assert float(cruise["pred_hwy_mpg"]) > 1.02 * float(accel_only["pred_hwy_mpg"])
+
+
 def test_mild_hybrid_named_in_the_record_is_flagged_in_status():
     row = predict_record(record(model="Discovery MHEV", transmission="Semi-Automatic", drive="4"), performance=False)
     assert is_ok(row["status"]) and row["status"].startswith("ok; 48 V mild hybrid"), row["status"]

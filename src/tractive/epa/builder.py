@@ -35,7 +35,9 @@ Everything else a reverse-model vehicle needs is an assumption, collected in
 * manual gearboxes follow shift speeds (:func:`manual_gear_limit`), not a MESAU: the EPA
   test drives a manual "according to the manufacturer's recommendations to the ultimate
   purchaser" (40 CFR 86.128-79(a)), i.e. the owner's-manual upshift speeds, which the Test
-  Car List does not carry; ``manual_upshift_mph`` holds typical owner's-manual values;
+  Car List does not carry; ``manual_upshift_mph`` holds typical owner's-manual acceleration
+  values, and at steady speed the earlier cruise row of the manuals applies
+  (``manual_cruise_upshift_share`` of them);
 * a 48 V mild hybrid named as such in the record (``MHEV``, ``eTorque``, ``EQ Boost``) is
   modelled as conventional and says so in the row's ``status`` ("ok; ..."): the record has
   no stop-start or mild-hybrid field.
@@ -79,6 +81,10 @@ mesau_rpm.automatic                1400     1000-2000     production shift sched
 mesau_rpm.dct                      1700     1000-2000     later than the fuel-optimal DP
 mesau_rpm.cvt                      1200     1000-2000     (dissertation default 1,100)
 mesau_rpm.manual                   0        0             shift speeds instead (86.128-79)
+manual_cruise_upshift_share        0.78     0.67-0.86     owner's manuals: cruise / accel
+                                                          upshift speeds (Jeep Wrangler,
+                                                          Compass)
+manual_cruise_accel_mps2           0.1      0.05-0.2      cruise: 'relatively steady speed'
 tire_road_friction                 0.9      0.8-1.05      C/D skidpad 0.85-0.87 g (2022
                                                           Outlander, Civic), all-season tires
 static_driven_axle_share.fwd       0.61     0.57-0.65     e.g. 61/39 % (Nissan Versa)
@@ -222,6 +228,10 @@ class Assumptions:
     # manual gearboxes on the test: upshift at these vehicle speeds (1-2, 2-3, ...; see
     # :func:`manual_gear_limit`); the DP picks the scheduled gear or the one below it
     manual_upshift_mph: tuple = (15.0, 25.0, 35.0, 45.0, 50.0, 55.0)
+    # ... while accelerating; at steady speed (acceleration below manual_cruise_accel_mps2) and
+    # while slowing the owner's manuals' "cruise" speeds, these times manual_cruise_upshift_share
+    manual_cruise_upshift_share: float = 0.78
+    manual_cruise_accel_mps2: float = 0.1
     # ---- WOT performance (forward model)
     tire_road_friction: float = 0.9           # dry asphalt, street tires (eq. 7-6)
     static_driven_axle_share: dict = field(default_factory=lambda: {"fwd": 0.61, "rwd": 0.48})
@@ -315,6 +325,14 @@ CALIBRATED: tuple[Calibrated, ...] = (
     Calibrated("mesau_rpm.cvt", 1200.0, 1000.0, 2000.0, "CVT ratio schedules hold the engine above ~1,200 rpm at light load"),
     Calibrated("mesau_rpm.manual", 0.0, 0.0, 0.0,
                "none: manuals follow the shift speeds (manual_upshift_mph) of 40 CFR 86.128-79(a)"),
+    Calibrated("manual_cruise_upshift_share", 0.78, 0.67, 0.86,
+               "owner's-manual cruise upshift speeds / acceleration upshift speeds: 2016 Jeep Wrangler 3.6 6-speed "
+               "accel 15/24/34/47/56 mph, cruise 10/19/27/37/41 (autoguidegalaxy.com/2016-jeep-wrangler-owners-"
+               "manual/2); 2011 Jeep Compass 5-speed accel 14/23/29/45, cruise 12/18/25/32 (azmanual.top/manuals/"
+               "684933/jeep-2011-compass.html?page=295); ratios 0.67-0.86, mean 0.78"),
+    Calibrated("manual_cruise_accel_mps2", 0.1, 0.05, 0.2,
+               "cruise = 'relatively steady speeds' (owner's manuals): |a| below 0.1 m/s^2, the usual cruise band of "
+               "drive-cycle modal analysis"),
     Calibrated("tire_road_friction", 0.9, 0.8, 1.05,
                "all-season tires on dry asphalt: Car and Driver skidpad 0.85 g (2022 Outlander), 0.87 g (2022 "
                "Civic Sport), Edmunds 0.89 g (2022 Civic hatchback); performance tires about 1.0 g"),
@@ -419,17 +437,28 @@ def traction_axle_fraction(drive_code: str, a: Assumptions = Assumptions()) -> f
     return float(a.static_driven_axle_share["fwd"] / (1.0 + mux))
 
 
-def manual_gear_limit(speed_mps, n_gears: int, a: Assumptions = Assumptions()) -> np.ndarray:
+def manual_gear_limit(speed_mps, n_gears: int, a: Assumptions = Assumptions(), accel_mps2=None) -> np.ndarray:
     """Highest gear of a manual gearbox at each vehicle speed on the test: 1 + the number of
-    upshift speeds (``manual_upshift_mph``) at or below the speed, at most ``n_gears``.
+    upshift speeds at or below the speed, at most ``n_gears``.
 
     40 CFR 86.128-79(a) has the test run to the manufacturer's recommendations to the
     ultimate purchaser, i.e. the owner's-manual upshift speeds, which the Test Car List does
-    not publish; these defaults are typical owner's-manual values.
+    not publish. Owner's manuals give two rows, one for acceleration and an earlier one for
+    cruise ("relatively steady speeds"), e.g. 2016 Jeep Wrangler 3.6 6-speed: accel 15/24/34/
+    47/56 mph, cruise 10/19/27/37/41 mph; 2011 Jeep Compass 5-speed: accel 14/23/29/45,
+    cruise 12/18/25/32. ``manual_upshift_mph`` holds typical acceleration values; with
+    ``accel_mps2`` (the step's acceleration) the steps below ``manual_cruise_accel_mps2``
+    (cruise and slowing down) use the cruise speeds, ``manual_cruise_upshift_share`` times
+    the acceleration ones (0.78: the mean ratio of the two manuals' rows, 0.67-0.86).
     """
     mph = np.asarray(speed_mps, float) / 0.44704
     ups = np.asarray(a.manual_upshift_mph, float)[: max(int(n_gears) - 1, 0)]
-    return np.minimum(1 + np.sum(mph[:, None] >= ups[None, :] - 1e-9, axis=1), int(n_gears)).astype(np.int64)
+    if accel_mps2 is None:
+        ups_t = np.broadcast_to(ups[None, :], (mph.size, ups.size))
+    else:
+        cruise = np.asarray(accel_mps2, float) < a.manual_cruise_accel_mps2
+        ups_t = ups[None, :] * np.where(cruise, a.manual_cruise_upshift_share, 1.0)[:, None]
+    return np.minimum(1 + np.sum(mph[:, None] >= ups_t - 1e-9, axis=1), int(n_gears)).astype(np.int64)
 
 
 #: model names that mark a 48 V mild hybrid (belt or crank starter-generator)

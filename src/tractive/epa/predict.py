@@ -165,14 +165,18 @@ def _hybrid_cycle(table, veh, rules, a: Assumptions, cycle: str, col: str, row: 
 
 
 def manual_schedule_table(table, n_gears: int, a: Assumptions = Assumptions()):
-    """The state table with a manual gearbox held to the test's shift speeds: moving, only the
+    """The state table with a manual gearbox held to the test's shift speeds (acceleration or
+    cruise by the step's acceleration): moving, only the
     scheduled gear (:func:`~tractive.epa.builder.manual_gear_limit`) or the one below it is
     enabled; other gears are marked not enabled (the DP avoids them unless nothing else
     can follow the trace)."""
     from dataclasses import replace
 
     from ..reverse.table import NOT_ENABLED, OK as FEASIBLE
-    top = manual_gear_limit(table.mean_speed_mps, n_gears, a)[:, None]
+    v = np.asarray(table.speed_mps, float)
+    dt = np.asarray(table.dt_s, float)
+    accel = np.divide(np.diff(v, prepend=0.0), dt, out=np.zeros_like(v), where=dt > 0)
+    top = manual_gear_limit(table.mean_speed_mps, n_gears, a, accel)[:, None]
     gear = table.states.gear[None, :]
     off = ((gear > top) | (gear < top - 1)) & ~table.standstill[:, None]
     reason = np.where((table.reason == FEASIBLE) & off, NOT_ENABLED, table.reason).astype(np.int8)
