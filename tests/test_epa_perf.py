@@ -132,6 +132,30 @@ def test_manual_cruise_schedule_raises_the_highway_prediction():
     assert float(cruise["pred_hwy_mpg"]) > 1.02 * float(accel_only["pred_hwy_mpg"])
 
 
+def test_torque_reserve_disables_states_near_full_load_while_moving():
+    from tractive.cycles import get_cycle
+    from tractive.epa.predict import torque_reserve_table
+    from tractive.reverse import demand
+    from tractive.reverse.table import NOT_ENABLED, OK
+    table = demand(build_testcar_vehicle(record()), get_cycle("us06"))
+    out = torque_reserve_table(table, 0.2)
+    near = (table.torque_fraction > 0.8) & (table.reason == OK) & ~table.standstill[:, None]
+    assert near.any()
+    assert np.all(out.reason[near] == NOT_ENABLED)
+    assert np.array_equal(out.reason[~near], table.reason[~near])      # nothing else changes
+
+
+def test_torque_reserve_costs_fuel_on_us06_but_little_on_hwfet():
+    """Keeping a reserve moves the DP off the best-efficiency full-load points: US06 (high load)
+    loses more mpg than HWFET (light load)."""
+    r = record()
+    with_reserve = predict_record(r, performance=False)
+    without = predict_record(r, dataclasses.replace(Assumptions(), torque_reserve=0.0), performance=False)
+    loss = {c: 1.0 - float(with_reserve[c]) / float(without[c]) for c in ("pred_us06_mpg", "pred_hwy_mpg")}
+    assert loss["pred_us06_mpg"] > 0.005
+    assert loss["pred_us06_mpg"] > loss["pred_hwy_mpg"] >= -1e-9
+
+
 def test_mild_hybrid_named_in_the_record_is_flagged_in_status():
     row = predict_record(record(model="Discovery MHEV", transmission="Semi-Automatic", drive="4"), performance=False)
     assert is_ok(row["status"]) and row["status"].startswith("ok; 48 V mild hybrid"), row["status"]

@@ -81,6 +81,8 @@ mesau_rpm.automatic                1400     1000-2000     production shift sched
 mesau_rpm.dct                      1700     1000-2000     later than the fuel-optimal DP
 mesau_rpm.cvt                      1200     1000-2000     (dissertation default 1,100)
 mesau_rpm.manual                   0        0             shift speeds instead (86.128-79)
+torque_reserve                     0.2      0.1-0.3       DP keeps 20 % of the torque range
+                                                          (drivability; kickdown schedules)
 manual_cruise_upshift_share        0.78     0.67-0.86     owner's manuals: cruise / accel
                                                           upshift speeds (Jeep Wrangler,
                                                           Compass)
@@ -232,6 +234,9 @@ class Assumptions:
     # while slowing the owner's manuals' "cruise" speeds, these times manual_cruise_upshift_share
     manual_cruise_upshift_share: float = 0.78
     manual_cruise_accel_mps2: float = 0.1
+    # drivability: the DP keeps this share of the available torque range in reserve while
+    # moving (conventional vehicles; :func:`tractive.epa.predict.torque_reserve_table`)
+    torque_reserve: float = 0.2
     # ---- WOT performance (forward model)
     tire_road_friction: float = 0.9           # dry asphalt, street tires (eq. 7-6)
     static_driven_axle_share: dict = field(default_factory=lambda: {"fwd": 0.61, "rwd": 0.48})
@@ -325,6 +330,10 @@ CALIBRATED: tuple[Calibrated, ...] = (
     Calibrated("mesau_rpm.cvt", 1200.0, 1000.0, 2000.0, "CVT ratio schedules hold the engine above ~1,200 rpm at light load"),
     Calibrated("mesau_rpm.manual", 0.0, 0.0, 0.0,
                "none: manuals follow the shift speeds (manual_upshift_mph) of 40 CFR 86.128-79(a)"),
+    Calibrated("torque_reserve", 0.2, 0.1, 0.3,
+               "drivability constraint of the DP (dissertation sec. 8.2: a torque reserve in the model constraints); "
+               "production shift schedules downshift (kickdown) before the engine reaches full load at part pedal; "
+               "0.2 = the project's default wanted reserve (tractive.optimize.objectives.DEFAULT_RESERVE)"),
     Calibrated("manual_cruise_upshift_share", 0.78, 0.67, 0.86,
                "owner's-manual cruise upshift speeds / acceleration upshift speeds: 2016 Jeep Wrangler 3.6 6-speed "
                "accel 15/24/34/47/56 mph, cruise 10/19/27/37/41 (autoguidegalaxy.com/2016-jeep-wrangler-owners-"

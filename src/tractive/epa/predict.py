@@ -123,6 +123,8 @@ def predict_record(r: TestCarRecord, a: Assumptions = Assumptions(), performance
             table = demand(veh, get_cycle(cycle), opts)
             if veh.gearbox.kind == MANUAL:
                 table = manual_schedule_table(table, veh.n_gears, a)
+            if not hybrid and a.torque_reserve > 0:
+                table = torque_reserve_table(table, a.torque_reserve)
             if hybrid:
                 m, n_bad = _hybrid_cycle(table, veh, rules, a, cycle, col, row)
             else:
@@ -179,6 +181,21 @@ def manual_schedule_table(table, n_gears: int, a: Assumptions = Assumptions()):
     top = manual_gear_limit(table.mean_speed_mps, n_gears, a, accel)[:, None]
     gear = table.states.gear[None, :]
     off = ((gear > top) | (gear < top - 1)) & ~table.standstill[:, None]
+    reason = np.where((table.reason == FEASIBLE) & off, NOT_ENABLED, table.reason).astype(np.int8)
+    return replace(table, reason=reason)
+
+
+def torque_reserve_table(table, reserve: float):
+    """The state table with a torque reserve (the drivability constraint of the dissertation, sec.
+    8.2: "a torque reserve into the cost function and/or model constraints"): moving, a state
+    whose torque fraction (pedal-like share of the available torque range) exceeds
+    ``1 - reserve`` is marked not enabled, so the DP takes a lower gear or an open converter
+    as a production shift schedule does (it downshifts before the engine reaches full
+    load), unless no state with the reserve can follow the trace."""
+    from dataclasses import replace
+
+    from ..reverse.table import NOT_ENABLED, OK as FEASIBLE
+    off = (table.torque_fraction > 1.0 - reserve) & ~table.standstill[:, None]
     reason = np.where((table.reason == FEASIBLE) & off, NOT_ENABLED, table.reason).astype(np.int8)
     return replace(table, reason=reason)
 
