@@ -42,6 +42,27 @@ def test_table_7_5_ordering_unconstrained_then_launch_then_mesau(cycle, min_laun
     assert 1.0 - launch / free >= min_launch_cost
 
 
+def test_softer_launches_make_the_first_gear_rule_cost_more():
+    """Launching in 2nd the clutch must carry 1/0.6 of 1st gear's torque while it slips, so the
+    free DP launches in 2nd only where the launch is gentle. Every launch of the synthesised CR
+    city trace is at 2.0-2.5 m/s^2; the dissertation's rolls drivers lag such a trace (driver
+    filter 0.65 matched them, Table 4-11), and then more launches go to 2nd and the rule costs
+    more (Table 7-5: 2.5 %)."""
+    from tractive.cycles import driver_filter
+    veh = load_vehicle("coupe-i4-dct6")
+    cost, second = [], []
+    for c in (1.0, 0.8, 0.65):
+        tab = demand(veh, driver_filter(get_cycle("cr-city"), c))
+        free = tr.solve(tab, Rules(beta_percent=50, mesau_rpm=0, launch_gear=None))
+        first = tr.solve(tab, Rules(beta_percent=50, mesau_rpm=0, launch_gear=1))
+        cost.append(1.0 - first.mpg / free.mpg)
+        starts = np.flatnonzero(tab.standstill[:-1] & ~tab.standstill[1:]) + 1
+        second.append(int(np.sum(free.gear[starts] == 2)))
+    assert cost[0] < cost[1] < cost[2]
+    assert second[0] <= second[1] <= second[2] and second[2] > second[0]
+    assert cost[2] >= 0.01
+
+
 def _launch_cycle():
     t = np.arange(0.0, 16.0)
     v = np.r_[np.zeros(4), np.minimum(np.arange(1, 13) * 0.8, 6.0)]
@@ -82,6 +103,29 @@ def test_dct_launch_conserves_energy():
     # with the real losses the engine does more work than without
     _, _, _, _, _, e_lossy = _launch_books({})
     assert e_lossy > e_engine * 1.03
+
+
+def test_a_launch_in_second_is_booked_as_launch_slip():
+    """The same gentle launch held in 1st and in 2nd: all the clutch slip of a closed-clutch
+    state is launch slip, whichever gear launches (in 2nd the clutch holds the engine at idle
+    until it closes; in 1st it follows the launch-slip table s_L). Before, a 2nd-gear launch
+    was booked as shift-overlap slip, so free-launch runs showed little launch slip."""
+    veh = load_vehicle("coupe-i4-dct6")
+    tab = demand(veh, _launch_cycle())
+    sp = tab.states
+    moving = ~tab.standstill
+    for g in (1, 2):
+        s = sp.index(g, "locked")
+        assert np.all(tab.reason[moving, s] == 0)
+        slip = tab.clutch_slip_power_w[moving, s]
+        assert slip[0] > 1e3                                  # the launch step slips
+        np.testing.assert_array_equal(tab.launch_slip_power_w[moving, s], slip)
+    # in an overlap state of a non-launch gear at cruise the slip is the overlap's alone
+    hw = _table("hwfet")
+    s4 = hw.states.index(4, "slip")
+    cruise = ~hw.standstill & (hw.turbine_speed_rpm[:, s4] > veh.engine.idle_rpm + 200)
+    assert cruise.sum() > 100 and hw.clutch_slip_power_w[cruise, s4].any()
+    assert not hw.launch_slip_power_w[cruise, s4].any()
 
 
 def test_every_shift_passes_through_the_overlap_slip_state():

@@ -125,7 +125,6 @@ def apply_dual_clutch(table: StateTable, vehicle, opt) -> None:
     recompute_columns(table, vehicle, cols, n_e, n_end, carried, opt, brake_w=brake)
     table.turbine_torque_nm[:] = torque
     table.clutch_slip_power_w = np.where(moving, clutch_slip_power_w(carried, table.engine_speed_rpm, n_in), 0.0)
-    table.launch_slip_power_w = np.where(launch & (slip_launch >= slip_overlap), table.clutch_slip_power_w, 0.0)
     # one step in the overlap state is one overlap event of overlap_s: the fuel and slip energy
     # that the overlap adds to the closed clutch's (same gear) count share = overlap_s / dt times
     ov = np.flatnonzero(overlap[0])
@@ -136,6 +135,13 @@ def apply_dual_clutch(table: StateTable, vehicle, opt) -> None:
     table.fuel_g_per_s[:, ov] = np.where(moving, f_c + sh * (table.fuel_g_per_s[:, ov] - f_c), table.fuel_g_per_s[:, ov])
     p_c = table.clutch_slip_power_w[:, closed]
     table.clutch_slip_power_w[:, ov] = p_c + sh * (table.clutch_slip_power_w[:, ov] - p_c)
+    # the launch's share of it: slip in a closed-clutch state (which slips only while launching or
+    # crawling: the launch gears' s_L, or the engine held at idle or at the speed that carries the
+    # torque in gears 1-2, whichever gear the launch is in), and in an overlap state where the
+    # launch slip or that hold sets the engine speed rather than the overlap slip
+    held = n_e > n_in + sign * slip_overlap + 1e-9
+    launching = ~overlap | (launch & (slip_launch >= slip_overlap)) | (overlap & hold & held)
+    table.launch_slip_power_w = np.where(moving & launching, table.clutch_slip_power_w, 0.0)
     table.mesau_speed_rpm = np.where(moving, n_in, table.engine_speed_rpm)
     table.launch_phase = launch_phase(table, vehicle)
 
