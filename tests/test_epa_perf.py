@@ -156,6 +156,33 @@ def test_torque_reserve_costs_fuel_on_us06_but_little_on_hwfet():
     assert loss["pred_us06_mpg"] > loss["pred_hwy_mpg"] >= -1e-9
 
 
+def test_cruise_mesau_applies_only_at_steady_highway_speed():
+    from tractive.cycles import get_cycle
+    from tractive.epa.predict import cruise_mesau_table
+    from tractive.reverse import demand
+    a = Assumptions()
+    table = demand(build_testcar_vehicle(record()), get_cycle("hwfet"))
+    out = cruise_mesau_table(table, 1400.0, 1100.0, a)
+    v = np.asarray(table.speed_mps)
+    accel = np.diff(v, prepend=0.0)                       # 1 s steps
+    cruise = (np.abs(accel) < a.cruise_accel_mps2) & (v > a.mesau_cruise_min_mps)
+    assert 50 < cruise.sum() < v.size
+    assert np.allclose(out.mesau_check_rpm[cruise], table.mesau_check_rpm[cruise] * 1400.0 / 1100.0)
+    assert np.array_equal(out.mesau_check_rpm[~cruise], table.mesau_check_rpm[~cruise])
+
+
+def test_cruise_mesau_lets_a_dct_use_its_top_gear_on_the_highway():
+    """A 7-speed DCT with N/V 28 rpm/mph turns ~1,350 rpm in top gear at 48 mph, below its 1,700 rpm
+    MESAU: with the cruise MESAU (1,400 rpm at steady speed above 15 m/s) the DP may upshift into it,
+    so HWFET mpg rises, and much more than the city's, which is mostly below that speed."""
+    r = record(transmission="Automated Manual", gears=7.0, nv_ratio=28.0)
+    cruise = predict_record(r, performance=False)
+    plain = predict_record(r, dataclasses.replace(Assumptions(), mesau_cruise_rpm={}), performance=False)
+    gain = {c: float(cruise[c]) / float(plain[c]) - 1.0 for c in ("pred_hwy_mpg", "pred_udds_mpg")}
+    assert gain["pred_hwy_mpg"] > 0.03
+    assert gain["pred_hwy_mpg"] > 2.0 * gain["pred_udds_mpg"] >= 0.0
+
+
 def test_mild_hybrid_named_in_the_record_is_flagged_in_status():
     row = predict_record(record(model="Discovery MHEV", transmission="Semi-Automatic", drive="4"), performance=False)
     assert is_ok(row["status"]) and row["status"].startswith("ok; 48 V mild hybrid"), row["status"]

@@ -38,6 +38,10 @@ Everything else a reverse-model vehicle needs is an assumption, collected in
   Car List does not carry; ``manual_upshift_mph`` holds typical owner's-manual acceleration
   values, and at steady speed the earlier cruise row of the manuals applies
   (``manual_cruise_upshift_share`` of them);
+* drivability rules of the DP besides beta and MESAU: a torque reserve while moving
+  (``torque_reserve``: a production schedule kicks down before full load), and at steady
+  highway cruise a lower MESAU for automatics and DCTs (``mesau_cruise_rpm``: the overdrive
+  top gear is meant for it, at N/V x 48 mph = 1,050-1,300 rpm on the HWFET);
 * a 48 V mild hybrid named as such in the record (``MHEV``, ``eTorque``, ``EQ Boost``) is
   modelled as conventional and says so in the row's ``status`` ("ok; ..."): the record has
   no stop-start or mild-hybrid field.
@@ -83,10 +87,14 @@ mesau_rpm.cvt                      1200     1000-2000     (dissertation default 
 mesau_rpm.manual                   0        0             shift speeds instead (86.128-79)
 torque_reserve                     0.2      0.1-0.3       DP keeps 20 % of the torque range
                                                           (drivability; kickdown schedules)
+mesau_cruise_rpm.automatic         1100     1000-1400     highway cruise: top gear at N/V
+                                                          x 48 mph (dissertation's MESAU)
+mesau_cruise_rpm.dct               1400     1100-1700     cruise: no launch/NVH reason
+mesau_cruise_min_mps               15       13.4-20       'speed sufficiently high' (OD)
 manual_cruise_upshift_share        0.78     0.67-0.86     owner's manuals: cruise / accel
                                                           upshift speeds (Jeep Wrangler,
                                                           Compass)
-manual_cruise_accel_mps2           0.1      0.05-0.2      cruise: 'relatively steady speed'
+cruise_accel_mps2                  0.1      0.05-0.2      cruise: 'relatively steady speed'
 tire_road_friction                 0.9      0.8-1.05      C/D skidpad 0.85-0.87 g (2022
                                                           Outlander, Civic), all-season tires
 static_driven_axle_share.fwd       0.61     0.57-0.65     e.g. 61/39 % (Nissan Versa)
@@ -230,13 +238,17 @@ class Assumptions:
     # manual gearboxes on the test: upshift at these vehicle speeds (1-2, 2-3, ...; see
     # :func:`manual_gear_limit`); the DP picks the scheduled gear or the one below it
     manual_upshift_mph: tuple = (15.0, 25.0, 35.0, 45.0, 50.0, 55.0)
-    # ... while accelerating; at steady speed (acceleration below manual_cruise_accel_mps2) and
+    # ... while accelerating; at steady speed (acceleration below cruise_accel_mps2) and
     # while slowing the owner's manuals' "cruise" speeds, these times manual_cruise_upshift_share
     manual_cruise_upshift_share: float = 0.78
-    manual_cruise_accel_mps2: float = 0.1
+    cruise_accel_mps2: float = 0.1
     # drivability: the DP keeps this share of the available torque range in reserve while
     # moving (conventional vehicles; :func:`tractive.epa.predict.torque_reserve_table`)
     torque_reserve: float = 0.2
+    # highway cruise (steady, above mesau_cruise_min_mps): the MESAU of these families is this
+    # instead (:func:`tractive.epa.predict.cruise_mesau_table`)
+    mesau_cruise_rpm: dict = field(default_factory=lambda: {AUTOMATIC: 1100.0, DCT: 1400.0})
+    mesau_cruise_min_mps: float = 15.0
     # ---- WOT performance (forward model)
     tire_road_friction: float = 0.9           # dry asphalt, street tires (eq. 7-6)
     static_driven_axle_share: dict = field(default_factory=lambda: {"fwd": 0.61, "rwd": 0.48})
@@ -334,12 +346,23 @@ CALIBRATED: tuple[Calibrated, ...] = (
                "drivability constraint of the DP (dissertation sec. 8.2: a torque reserve in the model constraints); "
                "production shift schedules downshift (kickdown) before the engine reaches full load at part pedal; "
                "0.2 = the project's default wanted reserve (tractive.optimize.objectives.DEFAULT_RESERVE)"),
+    Calibrated("mesau_cruise_rpm.automatic", 1100.0, 1000.0, 1400.0,
+               "highway cruise: the dissertation's MESAU (1,100 rpm, sec. 4.3.1.2); the overdrive top gear is "
+               "used when the speed is high and the pedal light (Chrysler owner's manual, chryclub.com/cinfo-"
+               "1147.html), and 8-10-speed top gears turn 1,050-1,300 rpm at the HWFET's 48 mph (the records' N/V "
+               "22-27 rpm/mph), which a 1,400 rpm MESAU forbids"),
+    Calibrated("mesau_cruise_rpm.dct", 1400.0, 1100.0, 1700.0,
+               "highway cruise of a DCT: the launch-clutch and NVH reasons for its 1,700 rpm do not apply with the "
+               "clutch closed at speed; the automatic's general value"),
+    Calibrated("mesau_cruise_min_mps", 15.0, 13.4, 20.0,
+               "highway cruise above 15 m/s (34 mph): top gears are enabled once 'vehicle speed is sufficiently "
+               "high' (Chrysler owner's manual, as above); 30-45 mph"),
     Calibrated("manual_cruise_upshift_share", 0.78, 0.67, 0.86,
                "owner's-manual cruise upshift speeds / acceleration upshift speeds: 2016 Jeep Wrangler 3.6 6-speed "
                "accel 15/24/34/47/56 mph, cruise 10/19/27/37/41 (autoguidegalaxy.com/2016-jeep-wrangler-owners-"
                "manual/2); 2011 Jeep Compass 5-speed accel 14/23/29/45, cruise 12/18/25/32 (azmanual.top/manuals/"
                "684933/jeep-2011-compass.html?page=295); ratios 0.67-0.86, mean 0.78"),
-    Calibrated("manual_cruise_accel_mps2", 0.1, 0.05, 0.2,
+    Calibrated("cruise_accel_mps2", 0.1, 0.05, 0.2,
                "cruise = 'relatively steady speeds' (owner's manuals): |a| below 0.1 m/s^2, the usual cruise band of "
                "drive-cycle modal analysis"),
     Calibrated("tire_road_friction", 0.9, 0.8, 1.05,
@@ -456,7 +479,7 @@ def manual_gear_limit(speed_mps, n_gears: int, a: Assumptions = Assumptions(), a
     cruise ("relatively steady speeds"), e.g. 2016 Jeep Wrangler 3.6 6-speed: accel 15/24/34/
     47/56 mph, cruise 10/19/27/37/41 mph; 2011 Jeep Compass 5-speed: accel 14/23/29/45,
     cruise 12/18/25/32. ``manual_upshift_mph`` holds typical acceleration values; with
-    ``accel_mps2`` (the step's acceleration) the steps below ``manual_cruise_accel_mps2``
+    ``accel_mps2`` (the step's acceleration) the steps below ``cruise_accel_mps2``
     (cruise and slowing down) use the cruise speeds, ``manual_cruise_upshift_share`` times
     the acceleration ones (0.78: the mean ratio of the two manuals' rows, 0.67-0.86).
     """
@@ -465,7 +488,7 @@ def manual_gear_limit(speed_mps, n_gears: int, a: Assumptions = Assumptions(), a
     if accel_mps2 is None:
         ups_t = np.broadcast_to(ups[None, :], (mph.size, ups.size))
     else:
-        cruise = np.asarray(accel_mps2, float) < a.manual_cruise_accel_mps2
+        cruise = np.asarray(accel_mps2, float) < a.cruise_accel_mps2
         ups_t = ups[None, :] * np.where(cruise, a.manual_cruise_upshift_share, 1.0)[:, None]
     return np.minimum(1 + np.sum(mph[:, None] >= ups_t - 1e-9, axis=1), int(n_gears)).astype(np.int64)
 

@@ -125,6 +125,8 @@ def predict_record(r: TestCarRecord, a: Assumptions = Assumptions(), performance
                 table = manual_schedule_table(table, veh.n_gears, a)
             if not hybrid and a.torque_reserve > 0:
                 table = torque_reserve_table(table, a.torque_reserve)
+            if not hybrid and a.mesau_cruise_rpm.get(veh.gearbox.kind):
+                table = cruise_mesau_table(table, rules.mesau_rpm, a.mesau_cruise_rpm[veh.gearbox.kind], a)
             if hybrid:
                 m, n_bad = _hybrid_cycle(table, veh, rules, a, cycle, col, row)
             else:
@@ -183,6 +185,22 @@ def manual_schedule_table(table, n_gears: int, a: Assumptions = Assumptions()):
     off = ((gear > top) | (gear < top - 1)) & ~table.standstill[:, None]
     reason = np.where((table.reason == FEASIBLE) & off, NOT_ENABLED, table.reason).astype(np.int8)
     return replace(table, reason=reason)
+
+
+def cruise_mesau_table(table, mesau_rpm: float, cruise_rpm: float, a: Assumptions = Assumptions()):
+    """The state table with a lower MESAU at highway cruise: at steps that are steady
+    (|acceleration| below ``cruise_accel_mps2``) and faster than ``mesau_cruise_min_mps``, an
+    upshift needs ``cruise_rpm`` instead of the rules' ``mesau_rpm`` (the speed MESAU is checked
+    on, ``mesau_speed_rpm``, is scaled by mesau_rpm / cruise_rpm there); other steps keep it."""
+    from dataclasses import replace
+    if not (mesau_rpm > 0 and cruise_rpm > 0):
+        return table
+    v = np.asarray(table.speed_mps, float)
+    dt = np.asarray(table.dt_s, float)
+    accel = np.divide(np.diff(v, prepend=0.0), dt, out=np.zeros_like(v), where=dt > 0)
+    cruise = ((np.abs(accel) < a.cruise_accel_mps2) & (v > a.mesau_cruise_min_mps))[:, None]
+    check = table.mesau_check_rpm
+    return replace(table, mesau_speed_rpm=np.where(cruise, check * (mesau_rpm / cruise_rpm), check))
 
 
 def torque_reserve_table(table, reserve: float):
