@@ -183,6 +183,34 @@ def test_cruise_mesau_lets_a_dct_use_its_top_gear_on_the_highway():
     assert gain["pred_hwy_mpg"] > 2.0 * gain["pred_udds_mpg"] >= 0.0
 
 
+def test_fuel_cut_off_waits_for_the_delay_of_each_deceleration():
+    from tractive.cycles import get_cycle
+    from tractive.epa.predict import dfco_delay_table
+    from tractive.reverse import DemandOptions, demand
+    veh, cyc = build_testcar_vehicle(record()), get_cycle("udds")
+    cut = demand(veh, cyc, DemandOptions(decel_fuel_cutoff=True))
+    fuelled = demand(veh, cyc, DemandOptions(decel_fuel_cutoff=False))
+    out = dfco_delay_table(cut, fuelled, 2.0)
+    v = np.asarray(cut.speed_mps)
+    dec = np.diff(v, prepend=0.0) < 0
+    # independent count: the steps of each run of decelerating 1 s steps that lie in its first 2 s
+    early = np.zeros(v.size, bool)
+    k = 0
+    while k < v.size:
+        if dec[k]:
+            j = k
+            while j < v.size and dec[j]:
+                early[j] = (j - k + 1) * 1.0 <= 2.0 + 1e-9
+                j += 1
+            k = j
+        else:
+            k += 1
+    assert early.sum() > 50
+    assert np.array_equal(out.fuel_g_per_s[early], fuelled.fuel_g_per_s[early])
+    assert np.array_equal(out.fuel_g_per_s[~early], cut.fuel_g_per_s[~early])
+    assert out.fuel_g_per_s.sum() > cut.fuel_g_per_s.sum()       # some of the cut fuel is back
+
+
 def test_mild_hybrid_named_in_the_record_is_flagged_in_status():
     row = predict_record(record(model="Discovery MHEV", transmission="Semi-Automatic", drive="4"), performance=False)
     assert is_ok(row["status"]) and row["status"].startswith("ok; 48 V mild hybrid"), row["status"]

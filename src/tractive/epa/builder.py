@@ -47,7 +47,7 @@ Everything else a reverse-model vehicle needs is an assumption, collected in
   no stop-start or mild-hybrid field.
 
 Calibrated constants (:data:`CALIBRATED`). Physical parameters only: every value sits inside
-a physical range with its evidence; two are fitted to the calibration file
+a physical range with its evidence; three are fitted to the calibration file
 (``shared/data/epa/22-tstcar-calibration.csv``) within their ranges, and
 ``tractive epa compare --cv K`` re-fits them on each training fold to report
 cross-validated errors. The generator's own physics adds: the friction's constant term
@@ -65,6 +65,8 @@ compression_ratio_na               12       10-14         Honda 10.8 ... Toyota/
 compression_ratio_turbo            10       8.5-10.5      AMG 8.6 ... Mercedes M256 10.5
 turbo_kw_per_l                     75       60-95         NA 2022 engines 45-94 kW/L
 dfco_min_rpm                       1100     900-1400      overrun fuel cut-off re-entry
+dfco_delay_s (fitted)              2 s      0.5-3         fuel cut after a delay (ECU
+                                                          'decel fuel cut delay'; rich purge)
 alternator_current_a               15 A     10-30         test with lights/blower/A/C off
 alternator_efficiency              0.60     0.50-0.75     claw-pole alternator, part load
 efficiency_automatic               0.97     0.95-0.985    gear mesh (pump: spin loss)
@@ -245,6 +247,7 @@ class Assumptions:
     # drivability: the DP keeps this share of the available torque range in reserve while
     # moving (conventional vehicles; :func:`tractive.epa.predict.torque_reserve_table`)
     torque_reserve: float = 0.2
+    dfco_delay_s: float = 2.0                 # fuel is cut only after this long decelerating
     # highway cruise (steady, above mesau_cruise_min_mps): the MESAU of these families is this
     # instead (:func:`tractive.epa.predict.cruise_mesau_table`)
     mesau_cruise_rpm: dict = field(default_factory=lambda: {AUTOMATIC: 1100.0, DCT: 1400.0})
@@ -305,6 +308,13 @@ CALIBRATED: tuple[Calibrated, ...] = (
                "combustion systems (high tumble, CR 13) reach 40 % peak brake efficiency (Toyota A25A, "
                "thetruthaboutcars.com/2016/12/1468282), the presets 36-37.5 %; +0.05 would exceed 40 %",
                grid=(0.0, 0.015, 0.03)),
+    Calibrated("dfco_delay_s", 2.0, 0.5, 3.0,
+               "deceleration fuel cut-off starts after a calibrated delay ('Deceleration Fuel Cut Delay', HP Tuners "
+               "ECU parameter guide, hptuners.com/documentation/files/CORE-ECU/Parameter-Guide/parameters/"
+               "deceleration_fuel_cut/decel_fuelcut_overview.htm); GM engine controls shut the fuel off if the "
+               "deceleration is very rapid or for long periods; after a cut-off the ECM runs rich to remove the "
+               "catalyst's excess oxygen (Infiniti QX30 service manual), fuel the delay also stands for",
+               grid=(1.0, 2.0)),
     # ---- set from sources and physics (not fitted)
     Calibrated("compression_ratio_na", 12.0, 10.0, 14.0,
                "2022 NA direct-injection engines: 10.8 (Honda K20C2) to 13-14 (Toyota A25A 13:1, "

@@ -12,6 +12,7 @@ touched.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import os
 import time
@@ -121,6 +122,9 @@ def predict_record(r: TestCarRecord, a: Assumptions = Assumptions(), performance
     try:
         for cycle, col in CYCLES:
             table = demand(veh, get_cycle(cycle), opts)
+            if a.decel_fuel_cutoff and a.dfco_delay_s > 0:
+                fuelled = demand(veh, get_cycle(cycle), dataclasses.replace(opts, decel_fuel_cutoff=False))
+                table = dfco_delay_table(table, fuelled, a.dfco_delay_s)
             if veh.gearbox.kind == MANUAL:
                 table = manual_schedule_table(table, veh.n_gears, a)
             if not hybrid and a.torque_reserve > 0:
@@ -201,6 +205,22 @@ def cruise_mesau_table(table, mesau_rpm: float, cruise_rpm: float, a: Assumption
     cruise = ((np.abs(accel) < a.cruise_accel_mps2) & (v > a.mesau_cruise_min_mps))[:, None]
     check = table.mesau_check_rpm
     return replace(table, mesau_speed_rpm=np.where(cruise, check * (mesau_rpm / cruise_rpm), check))
+
+
+def dfco_delay_table(table, fuelled, delay_s: float):
+    """Deceleration fuel cut-off only after ``delay_s`` of deceleration (the ECU's calibrated
+    cut-off delay): in the steps of a deceleration whose time since its start is at most
+    ``delay_s``, every state takes its fuel from ``fuelled`` (the same demand without the
+    cut-off: a closed throttle at the closed-throttle MAP). Other steps are unchanged."""
+    from dataclasses import replace
+    v = np.asarray(table.speed_mps, float)
+    dt = np.asarray(table.dt_s, float)
+    dec = np.diff(v, prepend=0.0) < 0
+    since = np.zeros_like(v)
+    for k in range(1, v.size):
+        since[k] = since[k - 1] + dt[k] if dec[k] and dec[k - 1] else (dt[k] if dec[k] else 0.0)
+    early = (dec & (since <= delay_s + 1e-9))[:, None]
+    return replace(table, fuel_g_per_s=np.where(early, fuelled.fuel_g_per_s, table.fuel_g_per_s))
 
 
 def torque_reserve_table(table, reserve: float):
