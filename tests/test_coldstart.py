@@ -12,7 +12,8 @@ PROBE = """
 import sys
 from tractive.cli import main
 rc = main({argv!r})
-heavy = sorted(m for m in ("pandas", "scipy.optimize", "matplotlib", "rich", "plotly", "pyarrow", "dask")
+heavy = sorted(m for m in ("pandas", "scipy.optimize", "scipy.linalg", "matplotlib", "rich", "plotly", "pyarrow",
+                           "dask")
                if m in sys.modules)
 print(rc, ",".join(heavy) or "-")
 """
@@ -35,7 +36,7 @@ def test_help_imports_no_command_module_and_nothing_heavy():
     assert "numpy" not in mods and "typer" not in mods and "tractive.cli.core" not in mods
 
 
-def test_one_shot_optimize_imports_no_scipy_optimize_pandas_or_plotting():
+def test_one_shot_optimize_imports_no_scipy_pandas_or_plotting():
     (rc, heavy), _ = _probe(["optimize", "-v", "pickup-v8-5at", "-c", "udds", "--json"])
     assert rc == "0"
     assert heavy == "-", heavy
@@ -49,3 +50,40 @@ def test_second_run_loads_every_compiled_function_from_numba_cache():
     saved = [ln for ln in err.splitlines() if "data saved to" in ln]
     assert loaded, err[-2000:]
     assert not saved, saved                            # nothing recompiled: the cache was hit
+
+
+def test_study_workers_import_neither_pandas_nor_scipy_linalg_before_the_rankings():
+    """The WOT runs of a study need no pandas (forward.result imports it only for to_dataframe)."""
+    code = ("import sys\n"
+            "from tractive.studies.studyfile import load_study\n"
+            "from tractive.studies.run import evaluate_batch\n"
+            "rows = evaluate_batch(load_study('dissertation-96'), [0])\n"
+            "print(rows[0]['status'], 'pandas' in sys.modules, 'scipy.linalg' in sys.modules)\n")
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["ok", "False", "False"], out.stdout
+
+
+def test_numba_started_without_scipy_linalg_still_compiles_blas_code_later():
+    """tractive.jit hides scipy.linalg only while numba's array-math module is imported: numba's
+    BLAS flag is then what numba finds by itself, and a user's own np.dot compiles and is right."""
+    import importlib.util
+    code = ("import sys, numpy as np\n"
+            "import tractive.jit\n"
+            "import numba.np.arraymath as am\n"
+            "linalg_before = 'scipy.linalg' in sys.modules\n"
+            "from numba import njit\n"
+            "f = njit(lambda a, b: np.dot(a, b))\n"
+            "a = np.arange(6.0).reshape(2, 3); b = np.arange(3.0)\n"
+            "ok = np.allclose(f(a, b), a @ b) if am._HAVE_BLAS else True\n"
+            "print(am._HAVE_BLAS, linalg_before, ok)\n")
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+    have_scipy = importlib.util.find_spec("scipy") is not None
+    if not have_scipy:
+        assert out.returncode == 0, out.stderr
+        assert out.stdout.split() == ["False", "False", "True"]
+        return
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["True", "False", "True"], out.stdout + out.stderr

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from numba import njit
+from ..jit import njit
 
 from ..errors import InputError
 from ..optimize.result import Fuel, Solution

@@ -9,7 +9,7 @@ by :func:`tractive.forward.powertrain.prepare`; the array layouts are in
 
 from __future__ import annotations
 
-from numba import njit
+from ..jit import njit
 
 from ..units import RADPS_TO_RPM
 from .layout import (C_A, C_FSHIFT, C_F_RL, C_F_TIRE, C_GEAR, C_MODE, C_NEXT_GEAR, C_RATIO, C_S, C_SHIFTING, C_SR,

@@ -9,9 +9,12 @@ energy balance and the DataFrame / summary views.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 from ..units import G_MPS2, MILE_TO_M, MPH_TO_MPS, RADPS_TO_RPM
 from .layout import (C_A, C_F_RL, C_F_TIRE, C_FSHIFT, C_GEAR, C_MODE, C_NEXT_GEAR, C_RATIO, C_S, C_SHIFTING, C_SR,
@@ -184,6 +187,7 @@ class PerformanceResult:
 
     # ------------------------------------------------------------------ views
     def to_dataframe(self) -> pd.DataFrame:
+        import pandas as pd       # only here: a study's WOT runs need no pandas
         d = self.data
         return pd.DataFrame({
             "time_s": d[:, C_T],

@@ -33,7 +33,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from ..jit import njit
 
 from ..reverse.table import ABOVE_FULL_LOAD, OK
 from ..units import RPM_TO_RADPS

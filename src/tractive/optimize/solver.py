@@ -10,7 +10,7 @@ entry condition on ENTRY edges (the destination must allow being entered at that
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from ..jit import njit
 
 
 @njit(cache=True)

@@ -8,7 +8,7 @@ callers that care about limits (full-load torque, speed range) check them explic
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from ..jit import njit
 
 
 def interp1(x, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
