@@ -162,6 +162,25 @@ def run_study(study: Study, out, executor, *, batch_size: int | None = None,
     done = store.open()
     todo = [i for i in range(total) if i not in done]
     n_done, n_run = len(done), 0
+    held: list[dict] = []
+
+    def commit(rows):
+        nonlocal n_done, n_run
+        store.commit(rows)
+        n_done += len(rows)
+        n_run += len(rows)
+        if on_progress:
+            on_progress(n_done, total, n_run)
+
+    def workers_started():
+        # the first row is written only now: its Parquet write (pyarrow, which imports pandas on
+        # its first table, ~0.4 s) overlaps the workers' work instead of delaying their start
+        if held:
+            commit(held[:])
+            held.clear()
+        if started:
+            started()
+
     try:
         with executor:
             if on_progress:
@@ -169,18 +188,13 @@ def run_study(study: Study, out, executor, *, batch_size: int | None = None,
             if todo and getattr(executor, "kind", "") == "local" and executor.workers > 1 and len(todo) > 1:
                 # the first configuration runs here, before the pool forks: the workers inherit its
                 # numba dispatchers (reverse model, DP, WOT), cycles and imports instead of each paying them
-                rows = evaluate_batch(study, todo[:1])
-                store.commit(rows)
-                n_done, n_run, todo = n_done + 1, n_run + 1, todo[1:]
-                if on_progress:
-                    on_progress(n_done, total, n_run)
+                held = evaluate_batch(study, todo[:1])
+                todo = todo[1:]
             work = [(study, b) for b in batches(todo, executor.workers, batch_size)]
-            for rows in executor.map_unordered(evaluate_batch, work, started=started):
-                store.commit(rows)
-                n_done += len(rows)
-                n_run += len(rows)
-                if on_progress:
-                    on_progress(n_done, total, n_run)
+            for rows in executor.map_unordered(evaluate_batch, work, started=workers_started):
+                commit(rows)
+            if held:                                   # an executor that never reported its start
+                commit(held)
     finally:
         store.close()
     table = store.finalize()
