@@ -89,20 +89,20 @@ def run_cmd(
         prepare_report_dir(report, REPORT_FILES)
     progress = task = None
     t_start = time.perf_counter()
-    if not quiet and not json_out:
-        from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-        progress = Progress(TextColumn(f"[bold]{study.name}"), BarColumn(), MofNCompleteColumn(),
-                            TextColumn("{task.fields[rate]}"), TimeElapsedColumn(),
-                            console=Console(stderr=True), transient=False)
     state = {"done": 0, "total": study.n_configs, "run": 0}
 
     def started():
-        nonlocal task
-        if progress is not None:
+        # rich (the bar) and pandas (the tables at the end) are imported here, while the workers run
+        nonlocal progress, task
+        if not quiet and not json_out:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+            progress = Progress(TextColumn(f"[bold]{study.name}"), BarColumn(), MofNCompleteColumn(),
+                                TextColumn("{task.fields[rate]}"), TimeElapsedColumn(),
+                                console=Console(stderr=True), transient=False)
             progress.start()
             task = progress.add_task("study", total=state["total"], completed=state["done"], rate="")
-        import pandas  # noqa: F401 - the tables need it at the end; imported while the workers run
+        import pandas  # noqa: F401
 
     def on_progress(done, total, n_run):
         state.update(done=done, total=total, run=n_run)

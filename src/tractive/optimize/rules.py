@@ -282,6 +282,18 @@ def _compile_graph(space: StateSpace, rules: Rules) -> TransitionGraph:
     return TransitionGraph(n, ptr, b.astype(np.int64), flags)
 
 
+def _enable_thresholds(gear: np.ndarray, level: np.ndarray, rules: Rules) -> tuple[np.ndarray, np.ndarray]:
+    """Per state column (S,): the turbine speed from which its converter level is enabled (the
+    lock enable speed for level 2 in a lock gear, the slip enable speed for level 1 in a slip
+    gear, +inf in any other gear) and whether the level needs enabling at all (levels 1, 2)."""
+    lock = np.array([g in rules.lock_gears for g in gear.tolist()], dtype=bool)
+    slip = np.array([g in rules.slip_gears for g in gear.tolist()], dtype=bool)
+    thr = np.full(gear.shape, np.inf)
+    thr[(level == 2) & lock] = rules.lock_enable_turbine_rpm
+    thr[(level == 1) & slip] = rules.slip_enable_turbine_rpm
+    return thr[None, :], ((level == 1) | (level == 2))[None, :]
+
+
 def state_conditions(table: StateTable, rules: Rules) -> tuple[np.ndarray, np.ndarray]:
     """Per-step state conditions: (reason array with NOT_ENABLED added, hard-excluded mask)."""
     sp = table.states
@@ -291,10 +303,14 @@ def state_conditions(table: StateTable, rules: Rules) -> tuple[np.ndarray, np.nd
     moving = ~table.standstill[:, None]
     reason = table.reason.copy()
     if "locked" in sp.converter_modes and "open" in sp.converter_modes:
-        lock_ok = np.isin(gear, rules.lock_gears) & (n_t >= rules.lock_enable_turbine_rpm)   # eq. 4-16
-        slip_ok = np.isin(gear, rules.slip_gears) & (n_t >= rules.slip_enable_turbine_rpm)   # eq. 4-17
-        not_enabled = moving & (((lv == 2) & ~lock_ok) | ((lv == 1) & ~slip_ok))
-        reason = np.where((reason == OK) & not_enabled, NOT_ENABLED, reason).astype(np.int8)
+        # a locked (slip) state is enabled in the lock (slip) gears at or above the enable turbine
+        # speed (eqs. 4-16, 4-17): one threshold per state column, +inf where its gear may not
+        thr, needs = _enable_thresholds(sp.gear, sp.converter_level, rules)
+        not_enabled = ~(n_t >= thr)
+        not_enabled &= moving
+        not_enabled &= needs
+        reason[(reason == OK) & not_enabled] = NOT_ENABLED
+        reason = reason.astype(np.int8, copy=False)
     if table.cylinder_window_ok is not None and rules.deactivation == "window":
         # outside the hardware's deactivation window (no-fly zone, section 6.3)
         reason = np.where((reason == OK) & ~table.cylinder_window_ok & moving, NOT_ENABLED, reason).astype(np.int8)
