@@ -6,10 +6,14 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from conftest import ROOT
 
 PROBE = """
 import sys
+
+import pytest
 from tractive.cli import main
 rc = main({argv!r})
 heavy = sorted(m for m in ("pandas", "scipy.optimize", "scipy.linalg", "matplotlib", "rich", "plotly", "pyarrow",
@@ -87,3 +91,27 @@ def test_numba_started_without_scipy_linalg_still_compiles_blas_code_later():
         return
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["True", "False", "True"], out.stdout + out.stderr
+
+
+def test_numba_reads_its_config_file_and_yaml_comes_on_first_use(tmp_path):
+    """tractive.jit defers yaml only when there is no .numba_config.yaml to read: with one in the
+    working directory numba still applies it; without, yaml is not imported until used."""
+    code = ("import sys\n"
+            "import tractive.jit\n"
+            "import numba.core.config as c\n"
+            "had_yaml = 'yaml' in sys.modules\n"
+            "loaded = c.yaml.safe_load('a: 1') if c._HAVE_YAML else {'a': 1}\n"
+            "print(int(c.DEBUG_CACHE), had_yaml, loaded['a'])\n")
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    env.pop("NUMBA_DEBUG_CACHE", None)
+    plain = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600,
+                           cwd=tmp_path)
+    assert plain.returncode == 0, plain.stderr
+    debug_cache, had_yaml, one = plain.stdout.split()
+    assert debug_cache == "0" and had_yaml == "False" and one == "1"
+    pytest.importorskip("yaml")
+    (tmp_path / ".numba_config.yaml").write_text("debug_cache: 1\n")
+    with_file = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600,
+                               cwd=tmp_path)
+    assert with_file.returncode == 0, with_file.stderr
+    assert with_file.stdout.split()[:2] == ["1", "True"], with_file.stdout

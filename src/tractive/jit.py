@@ -1,44 +1,77 @@
-"""numba for tractive's kernels: ``from ..jit import njit``, without scipy.linalg at start-up.
+"""numba for tractive's kernels: ``from ..jit import njit``, without what numba imports and we don't use.
 
-The first numba compilation or cache load in a process imports numba's array-math module
-(``numba.np.arraymath``), which checks for BLAS by importing ``scipy.linalg`` when scipy is
-installed: 0.3-0.6 s of a one-shot command's start-up on a 2-core machine, and tractive's
-kernels call no BLAS (no ``np.dot``, no ``np.linalg``). So that module is imported here
-once, with ``scipy.linalg`` hidden for the duration of that import alone, and numba's BLAS
-flag is then set to what numba would have found by itself (scipy installed or not). Code
-compiled later in the same process, tractive's or a user's own ``@njit`` with ``np.dot``,
-behaves as without this: numba imports ``scipy.linalg`` when such code is first compiled.
+numba imports two things at start-up that tractive's kernels never need:
+
+* ``scipy.linalg``: the first compilation or cache load in a process imports numba's
+  array-math module (``numba.np.arraymath``), which checks for BLAS by importing
+  ``scipy.linalg`` when scipy is installed (0.3-0.6 s of a one-shot command on a 2-core
+  machine); tractive's kernels call no BLAS (no ``np.dot``, no ``np.linalg``);
+* ``yaml`` (40-60 ms): numba's configuration imports it to read a ``.numba_config.yaml`` in
+  the working directory.
+
+So numba and its array-math module are imported here once with those modules hidden for the
+duration of the import alone (yaml only when there is no ``.numba_config.yaml`` to read), and
+numba's flags are then set to what numba would have found by itself, with yaml imported on
+first use. Code compiled later in the same process, tractive's or a user's own ``@njit`` with
+``np.dot``, behaves as without this: numba imports ``scipy.linalg`` when such code is first
+compiled.
 """
 
 from __future__ import annotations
 
 import importlib.util
+import os
 import sys
 
+_NUMBA_CONFIG_FILE = ".numba_config.yaml"
 
-class _HideScipyLinalg:
-    """A meta-path finder that refuses ``scipy.linalg`` and its submodules."""
+
+class _Hide:
+    """A meta-path finder that refuses the named modules and their submodules."""
+
+    def __init__(self, *names: str):
+        self.names = names
 
     def find_spec(self, name, path=None, target=None):
-        if name == "scipy.linalg" or name.startswith("scipy.linalg."):
+        if any(name == n or name.startswith(n + ".") for n in self.names):
             raise ModuleNotFoundError(f"{name} hidden while numba starts", name=name)
         return None
 
 
-def _import_numba_array_math() -> None:
-    if "numba.np.arraymath" in sys.modules or "scipy.linalg" in sys.modules:
-        return                       # already paid (or scipy.linalg already loaded: nothing to save)
-    hide = _HideScipyLinalg()
+class _YamlOnFirstUse:
+    """Stands in for the ``yaml`` module in numba's configuration until it is used."""
+
+    def __getattr__(self, attr):
+        import yaml
+        return getattr(yaml, attr)
+
+
+def _import_numba() -> None:
+    if "numba.np.arraymath" in sys.modules:
+        return                              # numba is already up: nothing left to save
+    hidden = []
+    if "scipy.linalg" not in sys.modules:
+        hidden.append("scipy.linalg")
+    defer_yaml = ("numba" not in sys.modules and "yaml" not in sys.modules
+                  and not os.path.isfile(_NUMBA_CONFIG_FILE))
+    if defer_yaml:
+        hidden.append("yaml")
+    hide = _Hide(*hidden)
     sys.meta_path.insert(0, hide)
     try:
+        import numba.core.config as config
         import numba.np.arraymath as arraymath
     finally:
         sys.meta_path.remove(hide)
-    # numba's own answer: BLAS-backed inner products when scipy is there (imported when used)
-    arraymath._HAVE_BLAS = importlib.util.find_spec("scipy") is not None
+    if "scipy.linalg" in hidden:
+        # numba's own answer: BLAS-backed inner products when scipy is there (imported when used)
+        arraymath._HAVE_BLAS = importlib.util.find_spec("scipy") is not None
+    if defer_yaml and importlib.util.find_spec("yaml") is not None:
+        config._HAVE_YAML = True
+        config.yaml = _YamlOnFirstUse()
 
 
-_import_numba_array_math()
+_import_numba()
 
 from numba import njit  # noqa: E402
 
