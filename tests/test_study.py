@@ -389,3 +389,22 @@ def test_store_drops_a_torn_commit_line_and_uncommitted_parts(tmp_path):
     assert pq.read_table(out).column("x").to_pylist() == [0.5, 1.5, 2.5, 3.5]
     with pytest.raises(Exception, match="another study"):
         ResultStore(out, schema, "other", 4).finished_file_matches()
+
+
+def test_study_wot_metrics_from_the_short_run_equal_the_full_runs(monkeypatch):
+    """A study's WOT run first stops at WOT_FIRST_HORIZON_S; its metrics (first crossings) equal
+    those of the full 40 s run, and a horizon too short for a metric falls back to the full run."""
+    from tractive.forward.performance import run_wot
+    from tractive.studies import run as study_run
+    from tractive.studies.studyfile import config_raw, load_study
+    from tractive.vehicle.vehicle import build_vehicle
+    s = load_study("dissertation-96")
+    cfgs = s.configurations()
+    for i in (0, 47, 95):                      # smallest engine, tallest axle ... largest, shortest
+        full = run_wot(build_vehicle(config_raw(s, cfgs[i]), source=s.base_source)).summary()
+        expected = {m: full[m] for m in s.wot_metrics}
+        assert all(v is not None for v in expected.values())
+        for horizon in (study_run.WOT_FIRST_HORIZON_S, 5.0):    # 5 s: the quarter mile is not reached
+            monkeypatch.setattr(study_run, "WOT_FIRST_HORIZON_S", horizon)
+            row = study_run.evaluate(s, i, cfgs[i])
+            assert {m: row[m] for m in s.wot_metrics} == expected, (i, horizon)

@@ -19,6 +19,7 @@ from ..errors import InputError
 from .studyfile import PERFORMANCE_METRICS, Study, column_name, config_labels, config_raw, config_rules
 
 FAMILY_SEPARATOR = " | "
+WOT_FIRST_HORIZON_S = 20.0     # a study's WOT run first stops here (the full run is 40 s)
 
 
 def result_columns(study: Study) -> list[tuple[str, str]]:
@@ -116,7 +117,12 @@ def evaluate(study: Study, index: int, cfg: dict) -> dict:
             row["fe_ranking_mpg"] = round(len(parts) / sum(1.0 / row[p] for p in parts), 4)
         if study.wot_metrics:
             from ..forward.performance import run_wot
-            perf = run_wot(veh).summary()
+            # every WOT metric is a first crossing (of a speed or the quarter mile), so a run cut at
+            # WOT_FIRST_HORIZON_S gives the full run's values where they are reached (the fixed steps
+            # of the shorter run are the first steps of the longer); otherwise the full run decides
+            perf = run_wot(veh, t_end_s=WOT_FIRST_HORIZON_S).summary()
+            if any(perf.get(m) is None for m in study.wot_metrics):
+                perf = run_wot(veh).summary()
             for m in study.wot_metrics:
                 row[m] = perf.get(m)
             if _has_perf(study):
