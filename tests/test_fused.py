@@ -85,3 +85,29 @@ def test_demand_is_the_fused_kernel():
     a, b = demand(veh, cyc), demand_fused(veh, cyc)
     for name in FLOAT_FIELDS:
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+
+
+def test_wheel_demand_is_shared_between_bodies_alike_only_and_read_only():
+    """The fused path memoises the wheel demand per (cycle, road load, wheel radius): a second
+    powertrain of the same body reuses it, a different road load or cycle does not, and the
+    shared arrays cannot be written."""
+    import dataclasses
+
+    from tractive.reverse.demand import wheel_demand
+    from tractive.reverse.fused import _wheel_demand
+    veh, cyc = load_vehicle("sedan-v6-5at"), get_cycle("udds")
+    first = _wheel_demand(veh, cyc)
+    assert _wheel_demand(veh, cyc) is first
+    for got, ref in zip(first, wheel_demand(veh, cyc)):
+        np.testing.assert_array_equal(got, ref)
+        assert not got.flags.writeable
+    heavier = dataclasses.replace(veh, roadload=dataclasses.replace(veh.roadload, mass_kg=veh.roadload.mass_kg + 500))
+    other = _wheel_demand(heavier, cyc)
+    assert other is not first
+    np.testing.assert_array_equal(other.force_n, wheel_demand(heavier, cyc).force_n)
+    assert not np.array_equal(other.force_n, first.force_n)
+    assert _wheel_demand(veh, get_cycle("hwfet")) is not first
+    t1, t2 = demand_fused(veh, cyc), demand_fused(veh, cyc)
+    with pytest.raises(ValueError):
+        t1.wheel_force_n[0] = 1.0
+    np.testing.assert_array_equal(t1.wheel_power_w, t2.wheel_power_w)

@@ -463,9 +463,41 @@ def _gearbox_static_torque(gearbox, tau_o, w_o) -> np.ndarray:
     return out
 
 
+_WHEEL_MEMO: dict = {}          # (id(cycle), road load, wheel radius) -> (cycle, WheelDemand)
+_WHEEL_MEMO_SIZE = 16
+
+
+def _wheel_demand(vehicle, cycle):
+    """:func:`.demand.wheel_demand`, memoised per (cycle, road load, wheel radius): a study runs
+    the same cycles on many powertrains of one body. Only for a :class:`DriveCycle` (immutable,
+    read-only arrays; the entry holds it, so its id stays its own); the arrays handed out are
+    read-only, so no table can change another's."""
+    from ..cycles.cycle import DriveCycle
+    from .demand import wheel_demand
+    key = None
+    if isinstance(cycle, DriveCycle):
+        try:
+            key = (id(cycle), vehicle.roadload, float(vehicle.driveline.wheels.radius_m))
+            hash(key)
+        except TypeError:
+            key = None
+    if key is None:
+        return wheel_demand(vehicle, cycle)
+    hit = _WHEEL_MEMO.get(key)
+    if hit is not None and hit[0] is cycle:
+        return hit[1]
+    wd = wheel_demand(vehicle, cycle)
+    for a in wd:
+        a.setflags(write=False)
+    if len(_WHEEL_MEMO) >= _WHEEL_MEMO_SIZE:
+        _WHEEL_MEMO.pop(next(iter(_WHEEL_MEMO)))
+    _WHEEL_MEMO[key] = (cycle, wd)
+    return wd
+
+
 def demand_fused(vehicle, cycle, options=None) -> StateTable:
     """The :class:`StateTable` of ``vehicle`` over ``cycle``, computed by the fused kernel."""
-    from .demand import DemandOptions, state_space_for, wheel_demand
+    from .demand import DemandOptions, state_space_for
 
     opt = options or DemandOptions()
     eng, conv = vehicle.engine, vehicle.converter
@@ -474,7 +506,7 @@ def demand_fused(vehicle, cycle, options=None) -> StateTable:
     min_map = eng.default_min_map_kpa if opt.min_map_kpa is None else float(opt.min_map_kpa)
 
     # vehicle-level terms, (T,): the same vectorised functions as the reference
-    wd = wheel_demand(vehicle, cycle)
+    wd = _wheel_demand(vehicle, cycle)
     tau_o, w_o, a_o = (np.ascontiguousarray(x, dtype=np.float64) for x in
                        vehicle.driveline.transmission_output(wd.torque_nm, wd.speed_radps, wd.accel_radps2))
     standstill = wd.standstill
