@@ -168,9 +168,9 @@ def pd_na(v):
 def _show(df, study, summary: dict, top: int, json_out: bool) -> None:
     from ..studies.rankings import FE, PERF, equal_performance, hooks, pareto_set, ranked
     r = ranked(df)
-    h = hooks(df)
-    eq = equal_performance(df, "gearbox") if "gearbox" in df else None
-    p = pareto_set(df)
+    h = hooks(df, r)
+    eq = equal_performance(df, "gearbox", r=r) if "gearbox" in df else None
+    p = pareto_set(df, r)
     axes = [c for c in ("displacement_l", "gearbox", "mass_kg", "roadload_scale", "rules", "final_drive") if c in df]
     if json_out:
         keep = ["config", "family", *axes, *(c for c in (FE, PERF, "ftp_combined_mpg") if c in r),

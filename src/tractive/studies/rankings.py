@@ -38,17 +38,18 @@ def ranked(df: pd.DataFrame) -> pd.DataFrame:
     return ok.sort_values([key, "config"], ascending=[False, True]).reset_index(drop=True)
 
 
-def pareto_set(df: pd.DataFrame) -> pd.DataFrame:
-    r = ranked(df)
+def pareto_set(df: pd.DataFrame, r: pd.DataFrame | None = None) -> pd.DataFrame:
+    """The Pareto rows by performance; ``r``: ``ranked(df)`` if already at hand."""
+    r = ranked(df) if r is None else r
     if "pareto" not in r:
         return r.iloc[0:0]
     return r[r.pareto].sort_values(PERF).reset_index(drop=True)
 
 
-def hooks(df: pd.DataFrame) -> pd.DataFrame:
+def hooks(df: pd.DataFrame, r: pd.DataFrame | None = None) -> pd.DataFrame:
     """One row per family: its axle sweep's range and near-optimal axle (needs both rankings)."""
     from ..forward.tradeoff import near_optimal_index
-    r = ranked(df)
+    r = ranked(df) if r is None else r
     if FE not in r or PERF not in r or "final_drive" not in r:
         return pd.DataFrame()
     rows = []
@@ -83,13 +84,14 @@ def front_at(perf_s, fe_mpg, target_s: float) -> float | None:
     return float(np.interp(target_s, xs, ys))
 
 
-def equal_performance(df: pd.DataFrame, by: str = "gearbox", target_s: float | None = None) -> pd.DataFrame:
+def equal_performance(df: pd.DataFrame, by: str = "gearbox", target_s: float | None = None,
+                      r: pd.DataFrame | None = None) -> pd.DataFrame:
     """Economy of each ``by`` group at one performance ranking (Fig. 7-17's comparison).
 
     The default target is the median performance ranking of the ranked rows, moved into the
     range every group's front covers when it is outside one of them.
     """
-    r = ranked(df)
+    r = ranked(df) if r is None else r
     if FE not in r or PERF not in r or by not in r or r.empty:
         return pd.DataFrame()
     groups = list(r.groupby(by, sort=False))
@@ -112,10 +114,10 @@ def write_report(df: pd.DataFrame, directory, title: str = "") -> dict:
     d = prepare_report_dir(directory, REPORT_FILES)
     r = ranked(df)
     write_frame_csv(r, d / "rankings.csv")
-    write_frame_csv(pareto_set(df), d / "pareto.csv")
-    h = hooks(df)
+    write_frame_csv(pareto_set(df, r), d / "pareto.csv")
+    h = hooks(df, r)
     write_frame_csv(h, d / "hooks.csv")
-    eq = equal_performance(df, "gearbox") if "gearbox" in df else pd.DataFrame()
+    eq = equal_performance(df, "gearbox", r=r) if "gearbox" in df else pd.DataFrame()
     write_frame_csv(eq, d / "equal_performance.csv")
     if FE in r and PERF in r:
         plot_rankings(r, h, d / "rankings.png", title)
