@@ -73,16 +73,16 @@ def run_cmd(
 ):
     """Run every configuration of a study at its own optimal control; rows stream to Parquet."""
     from ..studies.executors import make_executor
-    from ..studies.run import arrow_schema, run_study
+    from ..studies.run import run_study
     from ..studies.store import ResultStore
     from ..studies.studyfile import load_study
     if top < 1:
         raise InputError(f"expected --top of at least 1, found {top}", field="top")
     executor = make_executor(jobs, scheduler, dask_local)     # options first: nothing runs on bad ones
     study = load_study(study_file)
-    ResultStore(out, arrow_schema(study), study.fingerprint(), study.n_configs).check_parts()
+    ResultStore(out, None, study.fingerprint(), study.n_configs).check_parts()    # (no schema needed)
     if out.exists():
-        ResultStore(out, arrow_schema(study), study.fingerprint(), study.n_configs).finished_file_matches()
+        ResultStore(out, None, study.fingerprint(), study.n_configs).finished_file_matches()
     if report is not None:
         from ..report.output import prepare_report_dir
         from ..studies.rankings import REPORT_FILES

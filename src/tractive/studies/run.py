@@ -157,7 +157,7 @@ def run_study(study: Study, out, executor, *, batch_size: int | None = None,
     summary: total, already_done, run, elapsed_s, and the final table.
     """
     from .store import ResultStore
-    store = ResultStore(out, arrow_schema(study), study.fingerprint(), study.n_configs)
+    store = ResultStore(out, lambda: arrow_schema(study), study.fingerprint(), study.n_configs)
     total = study.n_configs
     t0 = time.perf_counter()
     if store.finished_file_matches():

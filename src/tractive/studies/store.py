@@ -57,15 +57,26 @@ class ResultStore:
     """Committed batches of one study's rows under ``OUT.parts``; :meth:`finalize` writes ``OUT``."""
 
     def __init__(self, out: str | Path, schema, fingerprint: str, total: int):
+        """``schema``: the rows' pyarrow schema, or a function that makes it when first needed
+        (the checks before a run then import no pyarrow)."""
         self.out = Path(out)
         self.parts = self.out.with_name(self.out.name + ".parts")
-        self.schema = schema.with_metadata({b"tractive.format": FORMAT.encode(),
-                                            b"tractive.fingerprint": fingerprint.encode(),
-                                            b"tractive.configurations": str(total).encode()})
+        self._schema_src = schema
+        self._schema = None
         self.fingerprint = fingerprint
         self.total = total
         self._seq = 0
         self._log = None
+
+    @property
+    def schema(self):
+        """The rows' schema with the file's metadata (format, fingerprint, configurations)."""
+        if self._schema is None:
+            src = self._schema_src() if callable(self._schema_src) else self._schema_src
+            self._schema = src.with_metadata({b"tractive.format": FORMAT.encode(),
+                                              b"tractive.fingerprint": self.fingerprint.encode(),
+                                              b"tractive.configurations": str(self.total).encode()})
+        return self._schema
 
     # ------------------------------------------------------------------ checks (touch nothing)
     def finished_file_matches(self) -> bool:
