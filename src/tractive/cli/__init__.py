@@ -103,9 +103,34 @@ def _needs_arguments(one) -> bool:
     return any(getattr(p, "required", False) for p in typer.main.get_command(one).params)
 
 
+#: the garbage collector's generation-0 threshold while a command runs as its own process
+#: (Python's default is 700): start-up creates ~10^5 long-lived objects (numba's typing
+#: registries, pandas), and full collections over them cost ~0.2 s of a one-shot command
+GC_THRESHOLD_AS_PROGRAM = (50_000, 20, 100)
+
+
 def main(argv=None) -> int:
-    """Console entry point: bad input is one line on stderr and exit status 2, no traceback."""
-    args = sys.argv[1:] if argv is None else list(argv)
+    """Console entry point: bad input is one line on stderr and exit status 2, no traceback.
+
+    Called without ``argv`` (the ``tractive`` script, ``python -m tractive.cli``), the process
+    ends when it returns, so the collector runs rarely meanwhile and everything is frozen at the
+    end (``gc.freeze``): the interpreter's final collection then skips the objects left, which
+    took 0.3-0.4 s of every numba-using command's exit. Called with ``argv`` (tests, scripts),
+    the collector is left alone.
+    """
+    if argv is not None:
+        return _main(list(argv))
+    import gc
+    old = gc.get_threshold()
+    gc.set_threshold(*GC_THRESHOLD_AS_PROGRAM)
+    try:
+        return _main(sys.argv[1:])
+    finally:
+        gc.set_threshold(*old)
+        gc.freeze()
+
+
+def _main(args: list[str]) -> int:
     if not args or args[0] in ("-h", "--help"):
         sys.stdout.write(_help_text())
         return 0
