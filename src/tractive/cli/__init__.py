@@ -103,20 +103,21 @@ def _needs_arguments(one) -> bool:
     return any(getattr(p, "required", False) for p in typer.main.get_command(one).params)
 
 
-#: the garbage collector's generation-0 threshold while a command runs as its own process
-#: (Python's default is 700): start-up creates ~10^5 long-lived objects (numba's typing
-#: registries, pandas), and full collections over them cost ~0.2 s of a one-shot command
-GC_THRESHOLD_AS_PROGRAM = (50_000, 20, 100)
+#: the garbage collector's thresholds while a command runs as its own process: Python's
+#: young generations (700, 10), but a full collection only after 1,000 generation-1 ones
+#: (Python: 10). Start-up leaves ~1.5e5 long-lived objects (numba's typing registries,
+#: pandas) and each full collection over them cost 30-90 ms, 0.1-0.25 s of a command
+GC_THRESHOLD_AS_PROGRAM = (700, 10, 1000)
 
 
 def main(argv=None) -> int:
     """Console entry point: bad input is one line on stderr and exit status 2, no traceback.
 
     Called without ``argv`` (the ``tractive`` script, ``python -m tractive.cli``), the process
-    ends when it returns, so the collector runs rarely meanwhile and everything is frozen at the
-    end (``gc.freeze``): the interpreter's final collection then skips the objects left, which
-    took 0.3-0.4 s of every numba-using command's exit. Called with ``argv`` (tests, scripts),
-    the collector is left alone.
+    ends when it returns, so full collections are rare meanwhile (``GC_THRESHOLD_AS_PROGRAM``)
+    and everything is frozen at the end (``gc.freeze``): the interpreter's final collection
+    then skips the objects left, which took 0.3-0.4 s of every numba-using command's exit.
+    Called with ``argv`` (tests, scripts), the collector is left alone.
     """
     if argv is not None:
         return _main(list(argv))
