@@ -99,7 +99,7 @@ def run_cmd(
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
             progress = Progress(TextColumn(f"[bold]{study.name}"), BarColumn(), MofNCompleteColumn(),
                                 TextColumn("{task.fields[rate]}"), TimeElapsedColumn(),
-                                console=Console(stderr=True), transient=False)
+                                console=Console(stderr=True), transient=False, refresh_per_second=4)
             progress.start()
             task = progress.add_task("study", total=state["total"], completed=state["done"], rate="")
         import pandas  # noqa: F401
