@@ -5,6 +5,8 @@ Multiply a value in the named unit by the constant to get SI.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import math
 
 from .constants import STANDARD_GRAVITY_MPS2
@@ -46,16 +48,26 @@ SUFFIX_TO_SI: list[tuple[str, str, float]] = sorted([
 ], key=lambda t: -len(t[0]))
 
 
+@lru_cache(maxsize=4096)
+def _si_key(key: str) -> tuple[str, float] | None:
+    """(SI key, factor) of a key with a US customary suffix, or None (memoised: a vehicle
+    file has ~60 keys and every vehicle build converts them all)."""
+    for suffix, si_suffix, factor in SUFFIX_TO_SI:
+        if key.endswith(suffix):
+            return key[: -len(suffix)] + si_suffix, factor
+    return None
+
+
 def to_si_key(key: str, value):
     """Return (si_key, si_value) for an input key with a US customary suffix.
 
     Keys without a known customary suffix are returned unchanged. Values may be numbers
     or (nested) lists of numbers.
     """
-    for suffix, si_suffix, factor in SUFFIX_TO_SI:
-        if key.endswith(suffix):
-            return key[: -len(suffix)] + si_suffix, _scale(value, factor)
-    return key, value
+    hit = _si_key(key) if isinstance(key, str) else None
+    if hit is None:
+        return key, value
+    return hit[0], _scale(value, hit[1])
 
 
 def _scale(value, factor):
