@@ -141,11 +141,25 @@ def evaluate_batch(study: Study, batch: list[int]) -> list[dict]:
 
 
 def batches(todo: list[int], workers: int, size: int | None = None) -> list[list[int]]:
-    """Small batches (about eight per worker, at most 8 configurations): a kill loses little."""
+    """Small batches (about eight per worker, at most 8 configurations): a kill loses little.
+
+    Without a given ``size`` the batches shrink toward the end (each at most half of a
+    worker's share of what is left, down to one configuration), so the workers finish within
+    about one configuration of each other instead of one idling through another's last batch.
+    """
     if not todo:
         return []
-    size = size or max(1, min(8, len(todo) // (8 * max(1, workers)) or 1))
-    return [todo[i:i + size] for i in range(0, len(todo), size)]
+    if size:
+        return [todo[i:i + size] for i in range(0, len(todo), size)]
+    w = max(1, workers)
+    size = max(1, min(8, len(todo) // (8 * w) or 1))
+    out, i = [], 0
+    while i < len(todo):
+        left = len(todo) - i
+        n = max(1, min(size, -(-left // (2 * w))))
+        out.append(todo[i:i + n])
+        i += n
+    return out
 
 
 def run_study(study: Study, out, executor, *, batch_size: int | None = None,
