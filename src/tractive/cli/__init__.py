@@ -103,9 +103,35 @@ def _needs_arguments(one) -> bool:
     return any(getattr(p, "required", False) for p in typer.main.get_command(one).params)
 
 
+#: the garbage collector's thresholds while a command runs as its own process: Python's
+#: young generations (700, 10), but a full collection only after 1,000 generation-1 ones
+#: (Python: 10). Start-up leaves ~1.5e5 long-lived objects (numba's typing registries,
+#: pandas) and each full collection over them cost 30-90 ms, 0.1-0.25 s of a command
+GC_THRESHOLD_AS_PROGRAM = (700, 10, 1000)
+
+
 def main(argv=None) -> int:
-    """Console entry point: bad input is one line on stderr and exit status 2, no traceback."""
-    args = sys.argv[1:] if argv is None else list(argv)
+    """Console entry point: bad input is one line on stderr and exit status 2, no traceback.
+
+    Called without ``argv`` (the ``tractive`` script, ``python -m tractive.cli``), the process
+    ends when it returns, so full collections are rare meanwhile (``GC_THRESHOLD_AS_PROGRAM``)
+    and everything is frozen at the end (``gc.freeze``): the interpreter's final collection
+    then skips the objects left, which took 0.3-0.4 s of every numba-using command's exit.
+    Called with ``argv`` (tests, scripts), the collector is left alone.
+    """
+    if argv is not None:
+        return _main(list(argv))
+    import gc
+    old = gc.get_threshold()
+    gc.set_threshold(*GC_THRESHOLD_AS_PROGRAM)
+    try:
+        return _main(sys.argv[1:])
+    finally:
+        gc.set_threshold(*old)
+        gc.freeze()
+
+
+def _main(args: list[str]) -> int:
     if not args or args[0] in ("-h", "--help"):
         sys.stdout.write(_help_text())
         return 0

@@ -73,36 +73,36 @@ def run_cmd(
 ):
     """Run every configuration of a study at its own optimal control; rows stream to Parquet."""
     from ..studies.executors import make_executor
-    from ..studies.run import arrow_schema, run_study
+    from ..studies.run import run_study
     from ..studies.store import ResultStore
     from ..studies.studyfile import load_study
     if top < 1:
         raise InputError(f"expected --top of at least 1, found {top}", field="top")
     executor = make_executor(jobs, scheduler, dask_local)     # options first: nothing runs on bad ones
     study = load_study(study_file)
-    ResultStore(out, arrow_schema(study), study.fingerprint(), study.n_configs).check_parts()
+    ResultStore(out, None, study.fingerprint(), study.n_configs).check_parts()    # (no schema needed)
     if out.exists():
-        ResultStore(out, arrow_schema(study), study.fingerprint(), study.n_configs).finished_file_matches()
+        ResultStore(out, None, study.fingerprint(), study.n_configs).finished_file_matches()
     if report is not None:
         from ..report.output import prepare_report_dir
         from ..studies.rankings import REPORT_FILES
         prepare_report_dir(report, REPORT_FILES)
     progress = task = None
     t_start = time.perf_counter()
-    if not quiet and not json_out:
-        from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-        progress = Progress(TextColumn(f"[bold]{study.name}"), BarColumn(), MofNCompleteColumn(),
-                            TextColumn("{task.fields[rate]}"), TimeElapsedColumn(),
-                            console=Console(stderr=True), transient=False)
     state = {"done": 0, "total": study.n_configs, "run": 0}
 
     def started():
-        nonlocal task
-        if progress is not None:
+        # rich (the bar) and pandas (the tables at the end) are imported here, while the workers run
+        nonlocal progress, task
+        if not quiet and not json_out:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+            progress = Progress(TextColumn(f"[bold]{study.name}"), BarColumn(), MofNCompleteColumn(),
+                                TextColumn("{task.fields[rate]}"), TimeElapsedColumn(),
+                                console=Console(stderr=True), transient=False, refresh_per_second=4)
             progress.start()
             task = progress.add_task("study", total=state["total"], completed=state["done"], rate="")
-        import pandas  # noqa: F401 - the tables need it at the end; imported while the workers run
+        import pandas  # noqa: F401
 
     def on_progress(done, total, n_run):
         state.update(done=done, total=total, run=n_run)
@@ -168,9 +168,9 @@ def pd_na(v):
 def _show(df, study, summary: dict, top: int, json_out: bool) -> None:
     from ..studies.rankings import FE, PERF, equal_performance, hooks, pareto_set, ranked
     r = ranked(df)
-    h = hooks(df)
-    eq = equal_performance(df, "gearbox") if "gearbox" in df else None
-    p = pareto_set(df)
+    h = hooks(df, r)
+    eq = equal_performance(df, "gearbox", r=r) if "gearbox" in df else None
+    p = pareto_set(df, r)
     axes = [c for c in ("displacement_l", "gearbox", "mass_kg", "roadload_scale", "rules", "final_drive") if c in df]
     if json_out:
         keep = ["config", "family", *axes, *(c for c in (FE, PERF, "ftp_combined_mpg") if c in r),

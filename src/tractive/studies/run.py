@@ -19,6 +19,7 @@ from ..errors import InputError
 from .studyfile import PERFORMANCE_METRICS, Study, column_name, config_labels, config_raw, config_rules
 
 FAMILY_SEPARATOR = " | "
+WOT_FIRST_HORIZON_S = 20.0     # a study's WOT run first stops here (the full run is 40 s)
 
 
 def result_columns(study: Study) -> list[tuple[str, str]]:
@@ -116,7 +117,12 @@ def evaluate(study: Study, index: int, cfg: dict) -> dict:
             row["fe_ranking_mpg"] = round(len(parts) / sum(1.0 / row[p] for p in parts), 4)
         if study.wot_metrics:
             from ..forward.performance import run_wot
-            perf = run_wot(veh).summary()
+            # every WOT metric is a first crossing (of a speed or the quarter mile), so a run cut at
+            # WOT_FIRST_HORIZON_S gives the full run's values where they are reached (the fixed steps
+            # of the shorter run are the first steps of the longer); otherwise the full run decides
+            perf = run_wot(veh, t_end_s=WOT_FIRST_HORIZON_S).summary()
+            if any(perf.get(m) is None for m in study.wot_metrics):
+                perf = run_wot(veh).summary()
             for m in study.wot_metrics:
                 row[m] = perf.get(m)
             if _has_perf(study):
@@ -135,11 +141,25 @@ def evaluate_batch(study: Study, batch: list[int]) -> list[dict]:
 
 
 def batches(todo: list[int], workers: int, size: int | None = None) -> list[list[int]]:
-    """Small batches (about eight per worker, at most 8 configurations): a kill loses little."""
+    """Small batches (about eight per worker, at most 8 configurations): a kill loses little.
+
+    Without a given ``size`` the batches shrink toward the end (each at most half of a
+    worker's share of what is left, down to one configuration), so the workers finish within
+    about one configuration of each other instead of one idling through another's last batch.
+    """
     if not todo:
         return []
-    size = size or max(1, min(8, len(todo) // (8 * max(1, workers)) or 1))
-    return [todo[i:i + size] for i in range(0, len(todo), size)]
+    if size:
+        return [todo[i:i + size] for i in range(0, len(todo), size)]
+    w = max(1, workers)
+    size = max(1, min(8, len(todo) // (8 * w) or 1))
+    out, i = [], 0
+    while i < len(todo):
+        left = len(todo) - i
+        n = max(1, min(size, -(-left // (2 * w))))
+        out.append(todo[i:i + n])
+        i += n
+    return out
 
 
 def run_study(study: Study, out, executor, *, batch_size: int | None = None,
@@ -151,7 +171,7 @@ def run_study(study: Study, out, executor, *, batch_size: int | None = None,
     summary: total, already_done, run, elapsed_s, and the final table.
     """
     from .store import ResultStore
-    store = ResultStore(out, arrow_schema(study), study.fingerprint(), study.n_configs)
+    store = ResultStore(out, lambda: arrow_schema(study), study.fingerprint(), study.n_configs)
     total = study.n_configs
     t0 = time.perf_counter()
     if store.finished_file_matches():
@@ -162,6 +182,25 @@ def run_study(study: Study, out, executor, *, batch_size: int | None = None,
     done = store.open()
     todo = [i for i in range(total) if i not in done]
     n_done, n_run = len(done), 0
+    held: list[dict] = []
+
+    def commit(rows):
+        nonlocal n_done, n_run
+        store.commit(rows)
+        n_done += len(rows)
+        n_run += len(rows)
+        if on_progress:
+            on_progress(n_done, total, n_run)
+
+    def workers_started():
+        # the first row is written only now: its Parquet write (pyarrow, which imports pandas on
+        # its first table, ~0.4 s) overlaps the workers' work instead of delaying their start
+        if held:
+            commit(held[:])
+            held.clear()
+        if started:
+            started()
+
     try:
         with executor:
             if on_progress:
@@ -169,18 +208,13 @@ def run_study(study: Study, out, executor, *, batch_size: int | None = None,
             if todo and getattr(executor, "kind", "") == "local" and executor.workers > 1 and len(todo) > 1:
                 # the first configuration runs here, before the pool forks: the workers inherit its
                 # numba dispatchers (reverse model, DP, WOT), cycles and imports instead of each paying them
-                rows = evaluate_batch(study, todo[:1])
-                store.commit(rows)
-                n_done, n_run, todo = n_done + 1, n_run + 1, todo[1:]
-                if on_progress:
-                    on_progress(n_done, total, n_run)
+                held = evaluate_batch(study, todo[:1])
+                todo = todo[1:]
             work = [(study, b) for b in batches(todo, executor.workers, batch_size)]
-            for rows in executor.map_unordered(evaluate_batch, work, started=started):
-                store.commit(rows)
-                n_done += len(rows)
-                n_run += len(rows)
-                if on_progress:
-                    on_progress(n_done, total, n_run)
+            for rows in executor.map_unordered(evaluate_batch, work, started=workers_started):
+                commit(rows)
+            if held:                                   # an executor that never reported its start
+                commit(held)
     finally:
         store.close()
     table = store.finalize()
