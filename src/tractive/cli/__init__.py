@@ -118,6 +118,10 @@ def main(argv=None) -> int:
     and everything is frozen at the end (``gc.freeze``): the interpreter's final collection
     then skips the objects left, which took 0.3-0.4 s of every numba-using command's exit.
     Called with ``argv`` (tests, scripts), the collector is left alone.
+
+    As a program it also ends the process itself once the command has returned
+    (:func:`_end_process`): the interpreter's teardown of numba, pyarrow and pandas took
+    another 0.4-0.55 s after every study run's output was complete.
     """
     if argv is not None:
         return _main(list(argv))
@@ -125,10 +129,37 @@ def main(argv=None) -> int:
     old = gc.get_threshold()
     gc.set_threshold(*GC_THRESHOLD_AS_PROGRAM)
     try:
-        return _main(sys.argv[1:])
+        rc = _main(sys.argv[1:])
     finally:
         gc.set_threshold(*old)
         gc.freeze()
+    _end_process(rc)
+    return rc
+
+
+def _end_process(rc: int) -> None:
+    """Exit with ``rc`` now, skipping only the interpreter's teardown (freeing every module).
+
+    What a normal exit does that can be seen still happens: the atexit handlers run (logging,
+    multiprocessing) and stdout/stderr are flushed. With another thread alive this returns,
+    and the interpreter's exit joins it as usual. (Commands close their own files: results are
+    written with ``with`` blocks and atomic renames before the command returns.)
+    """
+    import atexit
+    import os
+    import threading
+    if threading.active_count() > 1:
+        return
+    run_exitfuncs = getattr(atexit, "_run_exitfuncs", None)
+    if run_exitfuncs is None:  # pragma: no cover - not CPython
+        return
+    run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):     # a closed or broken pipe: nothing more can be written
+            pass
+    os._exit(rc if isinstance(rc, int) else 0)
 
 
 def _main(args: list[str]) -> int:
