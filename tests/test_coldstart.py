@@ -117,21 +117,28 @@ def test_numba_reads_its_config_file_and_yaml_comes_on_first_use(tmp_path):
     assert with_file.stdout.split()[:2] == ["1", "True"], with_file.stdout
 
 
-def test_command_line_run_freezes_the_collector_at_the_end_and_main_with_argv_does_not():
-    """As a program (no argv) main() runs with a high generation-0 threshold and freezes every
-    object at the end, so the interpreter's final collection has nothing to traverse; called
-    with argv (tests, scripts) it leaves the collector as it was."""
-    code = ("import gc, io, sys, contextlib\n"
+def test_command_line_run_freezes_the_collector_and_ends_the_process_and_main_with_argv_does_not():
+    """As a program (no argv) main() runs with a high generation-0 threshold, freezes every
+    object at the end and ends the process itself with the command's status (atexit handlers
+    run, output flushed, nothing after main() runs); called with argv (tests, scripts) it
+    leaves the collector as it was and returns."""
+    code = ("import atexit, gc, io, sys, contextlib\n"
             "from tractive.cli import main\n"
             "before = gc.get_threshold()\n"
             "with contextlib.redirect_stdout(io.StringIO()):\n"
-            "    main(['--version'])\n"
-            "as_lib = (gc.get_freeze_count(), gc.get_threshold() == before)\n"
-            "sys.argv = ['tractive', '--version']\n"
-            "with contextlib.redirect_stdout(io.StringIO()):\n"
-            "    main()\n"
-            "print(as_lib[0], as_lib[1], gc.get_freeze_count() > 0, gc.get_threshold() == before)\n")
+            "    rc = main(['--version'])\n"
+            "as_lib = (rc, gc.get_freeze_count(), gc.get_threshold() == before)\n"
+            "atexit.register(lambda: print(*as_lib, gc.get_freeze_count() > 0, gc.get_threshold() == before))\n"
+            "sys.argv = ['tractive', sys.argv[1]]\n"
+            "main()\n"
+            "print('after main')\n")
     env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+    out = subprocess.run([sys.executable, "-c", code, "--version"], capture_output=True, text=True, env=env,
+                         timeout=600)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["0", "True", "True", "True"], out.stdout
+    assert out.stdout.split()[0] == "tractive", out.stdout
+    assert out.stdout.split()[2:] == ["0", "0", "True", "True", "True"], out.stdout
+    bad = subprocess.run([sys.executable, "-c", code, "no-such-command"], capture_output=True, text=True, env=env,
+                         timeout=600)
+    assert bad.returncode == 2 and "after main" not in bad.stdout, (bad.stdout, bad.stderr)
+    assert bad.stdout.split() == ["0", "0", "True", "True", "True"], bad.stdout
