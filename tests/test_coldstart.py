@@ -23,10 +23,17 @@ print(rc, ",".join(heavy) or "-")
 """
 
 
-def _probe(argv, extra_env=None):
+def _python(code, *args, extra_env=None, drop_env=(), cwd=None):
+    """Run ``code`` in a fresh interpreter that imports tractive from this checkout."""
     env = dict(os.environ, PYTHONPATH=str(ROOT / "src"), **(extra_env or {}))
-    out = subprocess.run([sys.executable, "-c", PROBE.format(argv=argv)], capture_output=True, text=True, env=env,
-                         timeout=600)
+    for name in drop_env:
+        env.pop(name, None)
+    return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, env=env,
+                          timeout=600, cwd=cwd)
+
+
+def _probe(argv, extra_env=None):
+    out = _python(PROBE.format(argv=argv), extra_env=extra_env)
     assert out.returncode == 0, out.stderr
     return out.stdout.split()[-2:], out.stdout + out.stderr
 
@@ -34,9 +41,7 @@ def _probe(argv, extra_env=None):
 def test_help_imports_no_command_module_and_nothing_heavy():
     (rc, heavy), _ = _probe(["--help"])
     assert rc == "0" and heavy == "-"
-    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
-    mods = subprocess.run([sys.executable, "-c", "import sys, tractive.cli; print(sorted(sys.modules))"],
-                          capture_output=True, text=True, env=env).stdout
+    mods = _python("import sys, tractive.cli; print(sorted(sys.modules))").stdout
     assert "numpy" not in mods and "typer" not in mods and "tractive.cli.core" not in mods
 
 
@@ -63,8 +68,7 @@ def test_study_workers_import_neither_pandas_nor_scipy_linalg_before_the_ranking
             "from tractive.studies.run import evaluate_batch\n"
             "rows = evaluate_batch(load_study('dissertation-96'), [0])\n"
             "print(rows[0]['status'], 'pandas' in sys.modules, 'scipy.linalg' in sys.modules)\n")
-    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+    out = _python(code)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["ok", "False", "False"], out.stdout
 
@@ -82,8 +86,7 @@ def test_numba_started_without_scipy_linalg_still_compiles_blas_code_later():
             "a = np.arange(6.0).reshape(2, 3); b = np.arange(3.0)\n"
             "ok = np.allclose(f(a, b), a @ b) if am._HAVE_BLAS else True\n"
             "print(am._HAVE_BLAS, linalg_before, ok)\n")
-    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+    out = _python(code)
     have_scipy = importlib.util.find_spec("scipy") is not None
     if not have_scipy:
         assert out.returncode == 0, out.stderr
@@ -102,17 +105,13 @@ def test_numba_reads_its_config_file_and_yaml_comes_on_first_use(tmp_path):
             "had_yaml = 'yaml' in sys.modules\n"
             "loaded = c.yaml.safe_load('a: 1') if c._HAVE_YAML else {'a': 1}\n"
             "print(int(c.DEBUG_CACHE), had_yaml, loaded['a'])\n")
-    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
-    env.pop("NUMBA_DEBUG_CACHE", None)
-    plain = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600,
-                           cwd=tmp_path)
+    plain = _python(code, drop_env=("NUMBA_DEBUG_CACHE",), cwd=tmp_path)
     assert plain.returncode == 0, plain.stderr
     debug_cache, had_yaml, one = plain.stdout.split()
     assert debug_cache == "0" and had_yaml == "False" and one == "1"
     pytest.importorskip("yaml")
     (tmp_path / ".numba_config.yaml").write_text("debug_cache: 1\n")
-    with_file = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600,
-                               cwd=tmp_path)
+    with_file = _python(code, drop_env=("NUMBA_DEBUG_CACHE",), cwd=tmp_path)
     assert with_file.returncode == 0, with_file.stderr
     assert with_file.stdout.split()[:2] == ["1", "True"], with_file.stdout
 
@@ -132,13 +131,10 @@ def test_command_line_run_freezes_the_collector_and_ends_the_process_and_main_wi
             "sys.argv = ['tractive', sys.argv[1]]\n"
             "main()\n"
             "print('after main')\n")
-    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
-    out = subprocess.run([sys.executable, "-c", code, "--version"], capture_output=True, text=True, env=env,
-                         timeout=600)
+    out = _python(code, "--version")
     assert out.returncode == 0, out.stderr
     assert out.stdout.split()[0] == "tractive", out.stdout
     assert out.stdout.split()[2:] == ["0", "0", "True", "True", "True"], out.stdout
-    bad = subprocess.run([sys.executable, "-c", code, "no-such-command"], capture_output=True, text=True, env=env,
-                         timeout=600)
+    bad = _python(code, "no-such-command")
     assert bad.returncode == 2 and "after main" not in bad.stdout, (bad.stdout, bad.stderr)
     assert bad.stdout.split() == ["0", "0", "True", "True", "True"], bad.stdout

@@ -178,15 +178,23 @@ def manual_schedule_table(table, n_gears: int, a: Assumptions = Assumptions()):
     scheduled gear (:func:`~tractive.epa.builder.manual_gear_limit`) or the one below it is
     enabled; other gears are marked not enabled (the DP avoids them unless nothing else
     can follow the trace)."""
+    top = manual_gear_limit(table.mean_speed_mps, n_gears, a, _step_accel_mps2(table))[:, None]
+    gear = table.states.gear[None, :]
+    return _not_enabled_where(table, ((gear > top) | (gear < top - 1)) & ~table.standstill[:, None])
+
+
+def _step_accel_mps2(table) -> np.ndarray:
+    """The trace's acceleration over each step (eq. 4-1), zero at the first."""
+    from ..timestep import step_rate
+    return step_rate(table.speed_mps, table.dt_s)
+
+
+def _not_enabled_where(table, off):
+    """The state table with the feasible (time, state) entries under ``off`` marked not enabled:
+    the DP avoids them unless nothing else can follow the trace."""
     from dataclasses import replace
 
     from ..reverse.table import NOT_ENABLED, OK as FEASIBLE
-    v = np.asarray(table.speed_mps, float)
-    dt = np.asarray(table.dt_s, float)
-    accel = np.divide(np.diff(v, prepend=0.0), dt, out=np.zeros_like(v), where=dt > 0)
-    top = manual_gear_limit(table.mean_speed_mps, n_gears, a, accel)[:, None]
-    gear = table.states.gear[None, :]
-    off = ((gear > top) | (gear < top - 1)) & ~table.standstill[:, None]
     reason = np.where((table.reason == FEASIBLE) & off, NOT_ENABLED, table.reason).astype(np.int8)
     return replace(table, reason=reason)
 
@@ -200,9 +208,7 @@ def cruise_mesau_table(table, mesau_rpm: float, cruise_rpm: float, a: Assumption
     if not (mesau_rpm > 0 and cruise_rpm > 0):
         return table
     v = np.asarray(table.speed_mps, float)
-    dt = np.asarray(table.dt_s, float)
-    accel = np.divide(np.diff(v, prepend=0.0), dt, out=np.zeros_like(v), where=dt > 0)
-    cruise = ((np.abs(accel) < a.cruise_accel_mps2) & (v > a.mesau_cruise_min_mps))[:, None]
+    cruise = ((np.abs(_step_accel_mps2(table)) < a.cruise_accel_mps2) & (v > a.mesau_cruise_min_mps))[:, None]
     check = table.mesau_check_rpm
     return replace(table, mesau_speed_rpm=np.where(cruise, check * (mesau_rpm / cruise_rpm), check))
 
@@ -215,10 +221,10 @@ def dfco_delay_table(table, fuelled, delay_s: float):
     from dataclasses import replace
     v = np.asarray(table.speed_mps, float)
     dt = np.asarray(table.dt_s, float)
-    dec = np.diff(v, prepend=0.0) < 0
+    dec = _step_accel_mps2(table) < 0
     since = np.zeros_like(v)
     for k in range(1, v.size):
-        since[k] = since[k - 1] + dt[k] if dec[k] and dec[k - 1] else (dt[k] if dec[k] else 0.0)
+        since[k] = since[k - 1] + dt[k] if dec[k] else 0.0     # since[k - 1] is 0 unless decelerating
     early = (dec & (since <= delay_s + 1e-9))[:, None]
     return replace(table, fuel_g_per_s=np.where(early, fuelled.fuel_g_per_s, table.fuel_g_per_s))
 
@@ -230,12 +236,7 @@ def torque_reserve_table(table, reserve: float):
     ``1 - reserve`` is marked not enabled, so the DP takes a lower gear or an open converter
     as a production shift schedule does (it downshifts before the engine reaches full
     load), unless no state with the reserve can follow the trace."""
-    from dataclasses import replace
-
-    from ..reverse.table import NOT_ENABLED, OK as FEASIBLE
-    off = (table.torque_fraction > 1.0 - reserve) & ~table.standstill[:, None]
-    reason = np.where((table.reason == FEASIBLE) & off, NOT_ENABLED, table.reason).astype(np.int8)
-    return replace(table, reason=reason)
+    return _not_enabled_where(table, (table.torque_fraction > 1.0 - reserve) & ~table.standstill[:, None])
 
 
 def performance_columns(veh) -> dict:

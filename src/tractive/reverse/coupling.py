@@ -140,7 +140,7 @@ def apply_dual_clutch(table: StateTable, vehicle, opt) -> None:
     # torque in gears 1-2, whichever gear the launch is in), and in an overlap state where the
     # launch slip or that hold sets the engine speed rather than the overlap slip
     held = n_e > n_in + sign * slip_overlap + 1e-9
-    launching = ~overlap | (launch & (slip_launch >= slip_overlap)) | (overlap & hold & held)
+    launching = ~overlap | (launch & (slip_launch >= slip_overlap)) | (hold & held)
     table.launch_slip_power_w = np.where(moving & launching, table.clutch_slip_power_w, 0.0)
     table.mesau_speed_rpm = np.where(moving, n_in, table.engine_speed_rpm)
     table.launch_phase = launch_phase(table, vehicle)
