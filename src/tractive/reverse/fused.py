@@ -266,18 +266,29 @@ def _coupled_engine_speed(mode, has_conv, n_t, tau_t, g, idle, slip):
 
 
 # ------------------------------------------------------------------ the kernel
+#: time steps per block: the kernel runs gear by gear and mode by mode over a block of steps, so
+#: that each mode's loop is small enough to compile tight (the open converter's code is not in
+#: the coupled modes' loop), while a block's rows of the table stay in cache between the passes
+_BLOCK = 64
+
+
 @njit(cache=True, error_model="numpy")
 def _kernel(tau_o, w_o, a_o, half_dt, inv_dt, moving_t, moving_end_t, ratios, gb_eff, gb_inertia, gb_spin_c,
             gb_spin_k, gb_static, modes, cv, cvt, has_conv, slip_const, slip_x, slip_y, i_eng, idle, acc, ep, ct_v, fl_v,
             fu_v, n_cyl, dfco, dfco_min_rpm, feedback, st_fuel, st_tau, st_tmax, st_frac,
             fuel, n_e_out, n_end_out, tau_eng_out, tau_req_out, n_t_out, tau_t_out, frac_out, brake_out,
             reason_out, tmax_out):
-    """Fill the StateTable arrays (T, S) step by step; state s = cylinder * (G M) + mode * G + gear.
+    """Fill the StateTable arrays (T, S); state s = cylinder * (G M) + mode * G + gear.
 
     Time steps as in :mod:`tractive.timestep`: every shaft at its step-mean speed with the
     step's acceleration; each state's engine speed is its coupling at the step-mean turbine
     speed (operating point) and at the step's end (for the engine-inertia term, whose
     acceleration is the backward difference of the end speeds of the same state).
+
+    Steps go in blocks of ``_BLOCK``: per block, first the gearbox of every gear (kept in
+    small (block, G) arrays), then each converter mode over the block. A column's state
+    carried from step to step (its previous end speed) is the same whatever the order, so
+    the result does not depend on the blocking.
 
     Component tables come as plain arrays and tuples of scalars (``cv``, ``acc``; ``ep`` a
     2-D array), never as tuples holding arrays: numba reference-counts every array it takes
@@ -290,82 +301,134 @@ def _kernel(tau_o, w_o, a_o, half_dt, inv_dt, moving_t, moving_end_t, ratios, gb
     end_prev = np.zeros(half)         # engine speed at the previous step's end, per (mode, gear)
     end_pre_prev = np.zeros(half)     # open converter: the same before the closed-throttle fix
     fixed_gb = gb_static.shape[0] > 0
-    for k in range(n_steps):
-        moving = moving_t[k]
-        moving_end = moving_end_t[k]
-        rdt = inv_dt[k]
-        for g in range(n_g):
-            # gearbox (eqs. 4-13, 4-14): step-mean input speed, acceleration and torque of gear g
-            r = ratios[g]
-            w_in = w_o[k] * r
-            a_in = a_o[k] * r
-            n_t = w_in * RADPS_TO_RPM
-            n_t_end = (w_in + a_in * half_dt[k]) * RADPS_TO_RPM
-            tau_in = gb_static[k, g] if fixed_gb else _ratio_stage_input(tau_o[k], r, gb_eff[g])
-            spin = gb_spin_c + gb_spin_k * n_t * 0.001 if n_t > 0 else 0.0
-            tau_t = tau_in + gb_inertia[g] * a_in + spin
-            if has_conv:
-                tau_t += cv.turbine_inertia * a_in
-            # the converter clutch's slip at the step's mean and end turbine speeds (slip mode)
-            slip_mean = _slip_rpm(n_t, slip_const, slip_x, slip_y)
-            slip_end = _slip_rpm(n_t_end, slip_const, slip_x, slip_y)
-            for m in range(n_m):
-                j = m * n_g + g
-                for c in range(n_cyl):
-                    n_t_out[k, c * half + j] = n_t
-                    tau_t_out[k, c * half + j] = tau_t
-                if not moving:
-                    # at rest through the step: the engine idles in every state (section 4.4)
-                    end_prev[j] = idle
-                    end_pre_prev[j] = idle
+    nt_b = np.empty((_BLOCK, n_g))    # step-mean turbine speed, rpm
+    nte_b = np.empty((_BLOCK, n_g))   # turbine speed at the step's end, rpm
+    tt_b = np.empty((_BLOCK, n_g))    # turbine torque, N m
+    sm_b = np.empty((_BLOCK, n_g))    # converter clutch slip at the step's mean and end (slip mode)
+    se_b = np.empty((_BLOCK, n_g))
+    for k0 in range(0, n_steps, _BLOCK):
+        k1 = min(k0 + _BLOCK, n_steps)
+        for k in range(k0, k1):
+            b = k - k0
+            for g in range(n_g):
+                # gearbox (eqs. 4-13, 4-14): step-mean input speed, acceleration and torque of gear g
+                r = ratios[g]
+                w_in = w_o[k] * r
+                a_in = a_o[k] * r
+                n_t = w_in * RADPS_TO_RPM
+                n_t_end = (w_in + a_in * half_dt[k]) * RADPS_TO_RPM
+                tau_in = gb_static[k, g] if fixed_gb else _ratio_stage_input(tau_o[k], r, gb_eff[g])
+                spin = gb_spin_c + gb_spin_k * n_t * 0.001 if n_t > 0 else 0.0
+                tau_t = tau_in + gb_inertia[g] * a_in + spin
+                if has_conv:
+                    tau_t += cv.turbine_inertia * a_in
+                nt_b[b, g] = n_t
+                nte_b[b, g] = n_t_end
+                tt_b[b, g] = tau_t
+                for m in range(n_m):
+                    j = m * n_g + g
                     for c in range(n_cyl):
-                        s = c * half + j
-                        n_e_out[k, s] = idle
-                        n_end_out[k, s] = idle
-                        fuel[k, s] = st_fuel[c]
-                        tau_eng_out[k, s] = st_tau[c]
-                        tau_req_out[k, s] = st_tau[c]
-                        brake_out[k, s] = 0.0
-                        reason_out[k, s] = OK
-                        frac_out[k, s] = st_frac[c]
-                        tmax_out[k, s] = st_tmax[c]
-                    continue
-                mode = modes[m]
-                brake = 0.0
-                # the coupling at the step's end (idle if the vehicle is at rest there) ...
-                if not moving_end:
-                    n_end = idle
-                    end_pre_prev[j] = idle
-                elif mode == 0:
-                    n_end, _t, _b, n_pre = _open_converter(n_t_end, tau_t, 0.0, True, end_pre_prev[j], rdt, k,
-                                                           idle, i_eng, acc, cv, cvt, feedback)
-                    end_pre_prev[j] = n_pre
-                else:
-                    n_end = _coupled_engine_speed(mode, has_conv, n_t_end, tau_t, g, idle, slip_end)
-                # ... gives the engine's acceleration over the step (eq. 2-21, inertia term)
-                alpha = _step_rate(n_end, end_prev[j], rdt, k) * RPM_TO_RADPS
-                end_prev[j] = n_end
-                # and at the step-mean turbine speed the operating point
-                if mode == 0:
-                    n_e, t_imp, brake, _p = _open_converter(n_t, tau_t, alpha, False, 0.0, rdt, k, idle, i_eng,
-                                                            acc, cv, cvt, feedback)
-                else:
-                    n_e = _coupled_engine_speed(mode, has_conv, n_t, tau_t, g, idle, slip_mean)
-                    t_imp = tau_t
-                tau_r = t_imp + i_eng * alpha + _accessory_torque(n_e, acc)      # eq. 2-21 (inverted)
-                for c in range(n_cyl):
-                    s = c * half + j
-                    f, te, b, rs, fr, tm = _engine_side(n_e, tau_r, brake, mode == 0, ep, ct_v, fl_v, fu_v, c, dfco,
-                                                        dfco_min_rpm, idle, feedback)
-                    n_e_out[k, s] = n_e
-                    n_end_out[k, s] = n_end
-                    fuel[k, s] = f
-                    tau_eng_out[k, s] = te
-                    tau_req_out[k, s] = tau_r
-                    brake_out[k, s] = b
-                    reason_out[k, s] = rs
-                    frac_out[k, s] = fr
-                    tmax_out[k, s] = tm
+                        n_t_out[k, c * half + j] = n_t
+                        tau_t_out[k, c * half + j] = tau_t
+                    if not moving_t[k]:
+                        # at rest through the step: the engine idles in every state (section 4.4)
+                        for c in range(n_cyl):
+                            s = c * half + j
+                            n_e_out[k, s] = idle
+                            n_end_out[k, s] = idle
+                            fuel[k, s] = st_fuel[c]
+                            tau_eng_out[k, s] = st_tau[c]
+                            tau_req_out[k, s] = st_tau[c]
+                            brake_out[k, s] = 0.0
+                            reason_out[k, s] = OK
+                            frac_out[k, s] = st_frac[c]
+                            tmax_out[k, s] = st_tmax[c]
+        for m in range(n_m):
+            mode = modes[m]
+            if mode == 1:
+                # the converter clutch's slip at the step's mean and end turbine speeds
+                for k in range(k0, k1):
+                    b = k - k0
+                    for g in range(n_g):
+                        sm_b[b, g] = _slip_rpm(nt_b[b, g], slip_const, slip_x, slip_y)
+                        se_b[b, g] = _slip_rpm(nte_b[b, g], slip_const, slip_x, slip_y)
+            if mode == 0:
+                for k in range(k0, k1):
+                    b = k - k0
+                    rdt = inv_dt[k]
+                    moving_end = moving_end_t[k]
+                    if not moving_t[k]:          # (the row was filled in the gearbox pass)
+                        for g in range(n_g):
+                            end_prev[m * n_g + g] = idle
+                            end_pre_prev[m * n_g + g] = idle
+                        continue
+                    for g in range(n_g):
+                        j = m * n_g + g
+                        tau_t = tt_b[b, g]
+                        # the coupling at the step's end (idle if the vehicle is at rest there) ...
+                        if not moving_end:
+                            n_end = idle
+                            end_pre_prev[j] = idle
+                        else:
+                            n_end, _t, _b, n_pre = _open_converter(nte_b[b, g], tau_t, 0.0, True, end_pre_prev[j],
+                                                                   rdt, k, idle, i_eng, acc, cv, cvt, feedback)
+                            end_pre_prev[j] = n_pre
+                        # ... gives the engine's acceleration over the step (eq. 2-21, inertia term)
+                        alpha = _step_rate(n_end, end_prev[j], rdt, k) * RPM_TO_RADPS
+                        end_prev[j] = n_end
+                        # and at the step-mean turbine speed the operating point
+                        n_e, t_imp, brake, _p = _open_converter(nt_b[b, g], tau_t, alpha, False, 0.0, rdt, k, idle,
+                                                                i_eng, acc, cv, cvt, feedback)
+                        tau_r = t_imp + i_eng * alpha + _accessory_torque(n_e, acc)      # eq. 2-21 (inverted)
+                        for c in range(n_cyl):
+                            s = c * half + j
+                            f, te, bk, rs, fr, tm = _engine_side(n_e, tau_r, brake, True, ep, ct_v, fl_v, fu_v,
+                                                                 c, dfco, dfco_min_rpm, idle, feedback)
+                            n_e_out[k, s] = n_e
+                            n_end_out[k, s] = n_end
+                            fuel[k, s] = f
+                            tau_eng_out[k, s] = te
+                            tau_req_out[k, s] = tau_r
+                            brake_out[k, s] = bk
+                            reason_out[k, s] = rs
+                            frac_out[k, s] = fr
+                            tmax_out[k, s] = tm
+            else:
+                for k in range(k0, k1):
+                    b = k - k0
+                    rdt = inv_dt[k]
+                    moving_end = moving_end_t[k]
+                    if not moving_t[k]:          # (the row was filled in the gearbox pass)
+                        for g in range(n_g):
+                            end_prev[m * n_g + g] = idle
+                            end_pre_prev[m * n_g + g] = idle
+                        continue
+                    for g in range(n_g):
+                        j = m * n_g + g
+                        tau_t = tt_b[b, g]
+                        if not moving_end:
+                            n_end = idle
+                            end_pre_prev[j] = idle
+                        else:
+                            n_end = _coupled_engine_speed(mode, has_conv, nte_b[b, g], tau_t, g, idle, se_b[b, g])
+                        alpha = _step_rate(n_end, end_prev[j], rdt, k) * RPM_TO_RADPS
+                        end_prev[j] = n_end
+                        n_e = _coupled_engine_speed(mode, has_conv, nt_b[b, g], tau_t, g, idle, sm_b[b, g])
+                        tau_r = tau_t + i_eng * alpha + _accessory_torque(n_e, acc)      # eq. 2-21 (inverted)
+                        brake = 0.0
+                        for c in range(n_cyl):
+                            s = c * half + j
+                            f, te, bk, rs, fr, tm = _engine_side(n_e, tau_r, brake, False, ep, ct_v, fl_v, fu_v,
+                                                                 c, dfco, dfco_min_rpm, idle, feedback)
+                            n_e_out[k, s] = n_e
+                            n_end_out[k, s] = n_end
+                            fuel[k, s] = f
+                            tau_eng_out[k, s] = te
+                            tau_req_out[k, s] = tau_r
+                            brake_out[k, s] = bk
+                            reason_out[k, s] = rs
+                            frac_out[k, s] = fr
+                            tmax_out[k, s] = tm
 
 
 # ------------------------------------------------------------------ packing the components
