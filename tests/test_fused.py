@@ -135,3 +135,62 @@ def test_a_vehicle_used_before_gives_the_tables_of_a_fresh_one():
         np.testing.assert_array_equal(b.reason, a.reason)
     # a copy with another component starts without the original's tables
     assert not dataclasses.replace(used, accessories=used.accessories).derived
+
+
+SPLIT_FIELDS = FLOAT_FIELDS + ("reason",)
+
+
+@pytest.mark.parametrize("name", ["pickup-v8-5at", "sedan-v8-5at-mds", "coupe-i4-dct6"])
+def test_two_threads_give_the_rows_of_one_run_bit_for_bit(name):
+    """The second thread's run starts mid-cycle from a carry it computes from the two rows
+    before its first: wherever the split falls (the second row, inside or at the edge of a
+    block, at a stop, in a launch, in a deceleration, at the last row) the table is the
+    one-thread table exactly, NaN for NaN."""
+    veh, cyc = load_vehicle(name), get_cycle("udds")
+    one = demand_fused(veh, cyc, split_at=0)
+    v = np.asarray(cyc.speed_mps)
+    stop = int(np.flatnonzero(v == 0)[30])
+    launch = int(np.flatnonzero((v[:-1] == 0) & (v[1:] > 0))[3]) + 1
+    decel = int(np.flatnonzero(np.diff(v) < -1.0)[10]) + 1
+    for h in sorted({2, 3, 63, 64, 65, 130, stop, launch, launch + 1, decel, cyc.n_steps - 1}):
+        two = demand_fused(veh, cyc, split_at=h)
+        for field in SPLIT_FIELDS:
+            np.testing.assert_array_equal(getattr(two, field), getattr(one, field), err_msg=f"{field}, split at {h}")
+
+
+def test_the_split_falls_back_to_one_run_where_it_cannot_help():
+    from tractive.reverse import fused
+    assert fused._split_row(1370, 0) == 0 and fused._split_row(1370, 1) == 0 and fused._split_row(5, 5) == 0
+    assert fused._split_row(1370, 700) == 700
+    fused.set_threads(1)
+    try:
+        assert fused._split_row(1370, None) == 0
+    finally:
+        fused.set_threads(None)
+    assert fused._split_row(fused.PARALLEL_MIN_STEPS - 1, None) == 0
+    with pytest.raises(ValueError):
+        fused.set_threads(3)
+
+
+def _threads_in_worker(_):
+    from tractive.reverse import fused
+    return fused.threads()
+
+
+def test_pool_workers_use_one_thread_per_call_and_a_forked_child_gets_its_own_helper():
+    """A pool already has a process per core: its workers split no reverse-model call. A
+    parent that has used the second thread forks children that start theirs afresh."""
+    from tractive.reverse import fused
+    from tractive.workers import process_pool
+    veh, cyc = load_vehicle("pickup-v8-5at"), get_cycle("udds")
+    demand_fused(veh, cyc, split_at=700)                 # the parent's second thread exists
+    with process_pool(2) as ex:
+        assert list(ex.map(_threads_in_worker, range(4))) == [1, 1, 1, 1]
+        assert list(ex.map(_split_in_child, range(2))) == [True, True]
+    assert fused._helper()._max_workers == 1
+
+
+def _split_in_child(_):
+    veh, cyc = load_vehicle("pickup-v8-5at"), get_cycle("hwfet")
+    a, b = demand_fused(veh, cyc, split_at=0), demand_fused(veh, cyc, split_at=300)
+    return bool(np.array_equal(a.fuel_g_per_s, b.fuel_g_per_s))

@@ -13,6 +13,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+import sys
 import threading
 import time
 
@@ -34,6 +35,11 @@ def _worker_init(parent: int) -> None:
     except Exception:  # noqa: BLE001 - not Linux: the watchdog alone does it
         pass
     signal.signal(signal.SIGINT, signal.SIG_IGN)           # the parent handles Ctrl-C and stops us
+    # one thread per reverse-model call: the pool already has a process per core
+    os.environ["TRACTIVE_THREADS"] = "1"
+    fused = sys.modules.get("tractive.reverse.fused")
+    if fused is not None:
+        fused.set_threads(1)
     if os.getppid() != parent:                             # the parent died before prctl took effect
         os._exit(1)
     threading.Thread(target=_watchdog, args=(parent,), daemon=True).start()

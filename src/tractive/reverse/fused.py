@@ -24,10 +24,12 @@ linear formulas as :mod:`tractive.vehicle.interp`.
 
 from __future__ import annotations
 
+import os
+import threading
 from collections import namedtuple
 
 import numpy as np
-from ..jit import njit
+from ..jit import Kernel, njit
 
 from ..units import RADPS_TO_RPM, RPM_TO_RADPS
 from .table import ABOVE_FULL_LOAD, ABOVE_MAX_SPEED, BELOW_IDLE, OK, StateTable, hardware_fields
@@ -272,12 +274,12 @@ def _coupled_engine_speed(mode, has_conv, n_t, tau_t, g, idle, slip):
 _BLOCK = 64
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def _kernel(tau_o, w_o, a_o, half_dt, inv_dt, moving_t, moving_end_t, ratios, gb_eff, gb_inertia, gb_spin_c,
             gb_spin_k, gb_static, modes, cv, cvt, has_conv, slip_const, slip_x, slip_y, i_eng, idle, acc, ep, ct_v, fl_v,
             fu_v, n_cyl, dfco, dfco_min_rpm, feedback, st_fuel, st_tau, st_tmax, st_frac,
             fuel, n_e_out, n_end_out, tau_eng_out, tau_req_out, n_t_out, tau_t_out, frac_out, brake_out,
-            reason_out, tmax_out):
+            reason_out, tmax_out, k_base, end_prev, end_pre_prev):
     """Fill the StateTable arrays (T, S); state s = cylinder * (G M) + mode * G + gear.
 
     Time steps as in :mod:`tractive.timestep`: every shaft at its step-mean speed with the
@@ -290,6 +292,12 @@ def _kernel(tau_o, w_o, a_o, half_dt, inv_dt, moving_t, moving_end_t, ratios, gb
     carried from step to step (its previous end speed) is the same whatever the order, so
     the result does not depend on the blocking.
 
+    The arrays may be a run of rows ``k_base ...`` of the cycle's (row ``k`` here is row
+    ``k_base + k`` of the cycle; the first row of the cycle has no acceleration). What one
+    step hands the next, per (mode, gear) column, is in ``end_prev`` (the engine speed at the
+    step's end) and ``end_pre_prev`` (the open converter's end speed before the closed-throttle
+    fix), read at the start and left as the last row's: zeros for the first row of a cycle.
+
     Component tables come as plain arrays and tuples of scalars (``cv``, ``acc``; ``ep`` a
     2-D array), never as tuples holding arrays: numba reference-counts every array it takes
     out of a tuple inside the loop, which cost more than the physics.
@@ -298,8 +306,6 @@ def _kernel(tau_o, w_o, a_o, half_dt, inv_dt, moving_t, moving_end_t, ratios, gb
     n_g = ratios.size
     n_m = modes.size
     half = n_g * n_m
-    end_prev = np.zeros(half)         # engine speed at the previous step's end, per (mode, gear)
-    end_pre_prev = np.zeros(half)     # open converter: the same before the closed-throttle fix
     fixed_gb = gb_static.shape[0] > 0
     nt_b = np.empty((_BLOCK, n_g))    # step-mean turbine speed, rpm
     nte_b = np.empty((_BLOCK, n_g))   # turbine speed at the step's end, rpm
@@ -371,13 +377,13 @@ def _kernel(tau_o, w_o, a_o, half_dt, inv_dt, moving_t, moving_end_t, ratios, gb
                             end_pre_prev[j] = idle
                         else:
                             n_end, _t, _b, n_pre = _open_converter(nte_b[b, g], tau_t, 0.0, True, end_pre_prev[j],
-                                                                   rdt, k, idle, i_eng, acc, cv, cvt, feedback)
+                                                                   rdt, k_base + k, idle, i_eng, acc, cv, cvt, feedback)
                             end_pre_prev[j] = n_pre
                         # ... gives the engine's acceleration over the step (eq. 2-21, inertia term)
-                        alpha = _step_rate(n_end, end_prev[j], rdt, k) * RPM_TO_RADPS
+                        alpha = _step_rate(n_end, end_prev[j], rdt, k_base + k) * RPM_TO_RADPS
                         end_prev[j] = n_end
                         # and at the step-mean turbine speed the operating point
-                        n_e, t_imp, brake, _p = _open_converter(nt_b[b, g], tau_t, alpha, False, 0.0, rdt, k, idle,
+                        n_e, t_imp, brake, _p = _open_converter(nt_b[b, g], tau_t, alpha, False, 0.0, rdt, k_base + k, idle,
                                                                 i_eng, acc, cv, cvt, feedback)
                         tau_r = t_imp + i_eng * alpha + _accessory_torque(n_e, acc)      # eq. 2-21 (inverted)
                         for c in range(n_cyl):
@@ -411,7 +417,7 @@ def _kernel(tau_o, w_o, a_o, half_dt, inv_dt, moving_t, moving_end_t, ratios, gb
                             end_pre_prev[j] = idle
                         else:
                             n_end = _coupled_engine_speed(mode, has_conv, nte_b[b, g], tau_t, g, idle, se_b[b, g])
-                        alpha = _step_rate(n_end, end_prev[j], rdt, k) * RPM_TO_RADPS
+                        alpha = _step_rate(n_end, end_prev[j], rdt, k_base + k) * RPM_TO_RADPS
                         end_prev[j] = n_end
                         n_e = _coupled_engine_speed(mode, has_conv, nt_b[b, g], tau_t, g, idle, sm_b[b, g])
                         tau_r = tau_t + i_eng * alpha + _accessory_torque(n_e, acc)      # eq. 2-21 (inverted)
@@ -632,8 +638,105 @@ def _cycle_arguments(vehicle, cycle, wd, dt) -> tuple:
     return out
 
 
-def demand_fused(vehicle, cycle, options=None) -> StateTable:
-    """The :class:`StateTable` of ``vehicle`` over ``cycle``, computed by the fused kernel."""
+# ------------------------------------------------------------------ two threads over time
+#: cycles shorter than this run in one thread (the hand-over costs about 0.05 ms)
+PARALLEL_MIN_STEPS = 400
+_THREADS: int | None = None      # set_threads(); None: TRACTIVE_THREADS, else 2 on a multi-core machine
+_HELPER = None                   # (pid, ThreadPoolExecutor) of the second thread
+_HELPER_LOCK = threading.Lock()
+
+
+def set_threads(n: int | None) -> None:
+    """Threads one reverse-model call may use (1 or 2; None: the default). Worker processes
+    of a pool (:mod:`tractive.workers`) set 1: the pool already has a process per core."""
+    global _THREADS
+    if n is not None and int(n) not in (1, 2):
+        raise ValueError(f"threads must be 1 or 2, not {n!r}")
+    _THREADS = None if n is None else int(n)
+
+
+def threads() -> int:
+    """Threads a reverse-model call uses: :func:`set_threads`, else ``TRACTIVE_THREADS`` (1 or
+    2) from the environment, else 2 when this machine has more than one core."""
+    if _THREADS is not None:
+        return _THREADS
+    env = os.environ.get("TRACTIVE_THREADS", "").strip()
+    if env in ("1", "2"):
+        return int(env)
+    return _CORES_THREADS
+
+
+_CORES_THREADS = 2 if (os.cpu_count() or 1) > 1 else 1
+
+
+def _forget_helper_in_child() -> None:
+    """A forked child has no second thread (fork copies only the calling thread), and the lock
+    may have been held by a thread that is not there: both start afresh."""
+    global _HELPER, _HELPER_LOCK
+    _HELPER = None
+    _HELPER_LOCK = threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_helper_in_child)
+
+
+def _helper():
+    """The second thread, created on first use (and in a process of its own, see above)."""
+    global _HELPER
+    with _HELPER_LOCK:
+        if _HELPER is None or _HELPER[0] != os.getpid():
+            from concurrent.futures import ThreadPoolExecutor
+            _HELPER = (os.getpid(), ThreadPoolExecutor(max_workers=1, thread_name_prefix="tractive-demand"))
+        return _HELPER[1]
+
+
+def _split_row(n_steps: int, split_at: int | None) -> int:
+    """The first row of the second thread's run, 0 for one run. The kernel releases the GIL
+    only as numba's dispatcher (an ahead-of-time build holds it), so only then is it split."""
+    if split_at is not None:
+        return split_at if 2 <= split_at < n_steps else 0
+    if n_steps < PARALLEL_MIN_STEPS or threads() < 2 or isinstance(_kernel, Kernel):
+        return 0
+    return n_steps // 2
+
+
+def _run_kernel(cyc, gb_static, gearbox_args, component_args, outputs, half: int, split_at) -> None:
+    """Fill ``outputs`` over the cycle, in one run or as two runs of rows on two threads.
+
+    The second run starts at row h with the carry (the end speeds of row h - 1, see
+    :func:`_kernel`), which depends only on rows h - 2 and h - 1: the open converter's end
+    speed before the closed-throttle fix is a function of its own step, and the end speed of
+    row h - 1 of it and of row h - 2's. So the second thread first runs rows h - 2 and h - 1
+    into scratch rows from a zero carry, then its own; both runs are bit for bit the rows of
+    one run (``tests/test_fused.py``)."""
+    n_steps = cyc[0].size
+
+    def run(lo, hi, outs, carry):
+        gb = gb_static[lo:hi] if gb_static.shape[0] else gb_static
+        _kernel(*(x[lo:hi] for x in cyc), *gearbox_args, gb, *component_args, *outs, lo, *carry)
+
+    h = _split_row(n_steps, split_at)
+    if h == 0:
+        run(0, n_steps, outputs, (np.zeros(half), np.zeros(half)))
+        return
+
+    def second():
+        carry = (np.zeros(half), np.zeros(half))
+        scratch = tuple(np.empty((2,) + o.shape[1:], dtype=o.dtype) for o in outputs)
+        run(h - 2, h, scratch, carry)
+        run(h, n_steps, tuple(o[h:] for o in outputs), carry)
+
+    future = _helper().submit(second)
+    run(0, h, tuple(o[:h] for o in outputs), (np.zeros(half), np.zeros(half)))
+    future.result()
+
+
+def demand_fused(vehicle, cycle, options=None, *, split_at: int | None = None) -> StateTable:
+    """The :class:`StateTable` of ``vehicle`` over ``cycle``, computed by the fused kernel.
+
+    ``split_at`` (tests): run the rows from there on in a second thread whatever the
+    cycle's length or :func:`threads` (0: one run); None leaves it to :func:`_split_row`."""
     from .demand import DemandOptions, state_space_for
 
     opt = options or DemandOptions()
@@ -655,10 +758,11 @@ def demand_fused(vehicle, cycle, options=None) -> StateTable:
         "turbine_torque_nm", "torque_fraction", "brake_power_w", "full_load_torque_nm")}
     reason = np.empty((n_t, n_s), dtype=np.int8)
     a = arrays
-    _kernel(tau_o, w_o, a_o, half_dt, inv_dt, moving, moving_end, *gearbox_args, gb_static, *component_args,
-            a["fuel_g_per_s"], a["engine_speed_rpm"], a["engine_speed_end_rpm"], a["engine_torque_nm"],
-            a["required_torque_nm"], a["turbine_speed_rpm"], a["turbine_torque_nm"], a["torque_fraction"],
-            a["brake_power_w"], reason, a["full_load_torque_nm"])
+    outputs = (a["fuel_g_per_s"], a["engine_speed_rpm"], a["engine_speed_end_rpm"], a["engine_torque_nm"],
+               a["required_torque_nm"], a["turbine_speed_rpm"], a["turbine_torque_nm"], a["torque_fraction"],
+               a["brake_power_w"], reason, a["full_load_torque_nm"])
+    _run_kernel((tau_o, w_o, a_o, half_dt, inv_dt, moving, moving_end), gb_static, gearbox_args, component_args,
+                outputs, space.n_gears * len(space.converter_modes), split_at)
 
     window_ok = np.ones((n_t, n_s), dtype=bool)        # set by coupling.deactivation_window
     table = StateTable(

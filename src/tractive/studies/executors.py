@@ -155,8 +155,10 @@ class DaskExecutor:
             if self.scheduler is not None:
                 self._client = Client(self.scheduler, timeout="10s")
             else:
+                # one thread per reverse-model call: the cluster has a process per worker
                 self._cluster = LocalCluster(n_workers=self.n_local, threads_per_worker=1, processes=True,
-                                             dashboard_address=None, silence_logs=logging.ERROR)
+                                             dashboard_address=None, silence_logs=logging.ERROR,
+                                             env={"TRACTIVE_THREADS": "1"})
                 self._client = Client(self._cluster)
         except (OSError, TimeoutError) as exc:
             raise InputError(f"cannot reach the Dask scheduler: {exc}", field="scheduler") from None
