@@ -691,14 +691,20 @@ def _helper():
         return _HELPER[1]
 
 
-def _split_row(n_steps: int, split_at: int | None) -> int:
+#: the second thread starts its rows about this many state-steps' time after the first
+#: (hand-over, wake-up, its two rows of carry): measured best splits of the pickup (15 states)
+#: on UDDS, HWFET, US06 and ten UDDS in a row lie 20-70 rows past the middle
+HANDOVER_STATE_STEPS = 1000
+
+
+def _split_row(n_steps: int, split_at: int | None, n_states: int = 1) -> int:
     """The first row of the second thread's run, 0 for one run. The kernel releases the GIL
     only as numba's dispatcher (an ahead-of-time build holds it), so only then is it split."""
     if split_at is not None:
         return split_at if 2 <= split_at < n_steps else 0
     if n_steps < PARALLEL_MIN_STEPS or threads() < 2 or isinstance(_kernel, Kernel):
         return 0
-    return n_steps // 2
+    return min(n_steps // 2 + HANDOVER_STATE_STEPS // max(n_states, 1), n_steps - 2)
 
 
 def _run_kernel(cyc, gb_static, gearbox_args, component_args, outputs, half: int, split_at) -> None:
@@ -716,7 +722,7 @@ def _run_kernel(cyc, gb_static, gearbox_args, component_args, outputs, half: int
         gb = gb_static[lo:hi] if gb_static.shape[0] else gb_static
         _kernel(*(x[lo:hi] for x in cyc), *gearbox_args, gb, *component_args, *outs, lo, *carry)
 
-    h = _split_row(n_steps, split_at)
+    h = _split_row(n_steps, split_at, outputs[0].shape[1])
     if h == 0:
         run(0, n_steps, outputs, (np.zeros(half), np.zeros(half)))
         return
