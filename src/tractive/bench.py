@@ -14,7 +14,17 @@ EIGHT_SPEED = {"gearbox.ratios": [4.71, 3.14, 2.10, 1.67, 1.29, 1.00, 0.84, 0.67
                "engine.deactivation_cylinders": 4}   # 8 gears x 3 converter x 2 cylinder modes = 48
 
 
+#: untimed calls before a workload's timed ones, for at least this long: a process's first tens
+#: of milliseconds of two-thread reverse-model calls run about 1.4 times slower (1.24 against
+#: 0.90 ms for the pickup on UDDS), until the scheduler has the second thread on the other core
+WARM_UP_S = 0.1
+
+
 def _median_ms(fn, repeat: int) -> float:
+    t_end = time.perf_counter() + WARM_UP_S
+    fn()
+    while time.perf_counter() < t_end:
+        fn()
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -91,8 +101,9 @@ IMPORT_CODE = ("import time; t = time.perf_counter(); import tractive.api, tract
 
 
 def run_bench(repeat: int = 30) -> dict:
-    """Fixed workloads. In-process figures are warm medians over ``repeat`` runs (``kernels``
-    says whether they ran numba's code or an ahead-of-time build, :mod:`tractive.aot`);
+    """Fixed workloads. In-process figures are warm medians over ``repeat`` runs, on numba's
+    code (started first, so that none runs an ahead-of-time build of :mod:`tractive.aot`;
+    ``kernels`` says so);
     ``import_ms`` and ``cold_optimize_ms`` come from fresh processes (the latter with numba's
     cache warm and the ahead-of-time builds off), ``cold_optimize_aot_ms`` the same command
     with the current ahead-of-time build (None when there is none)."""
@@ -100,10 +111,15 @@ def run_bench(repeat: int = 30) -> dict:
 
     from . import aot, api
     from .cycles import get_cycle
+    from .jit import _start_numba
     from .optimize import solve
     from .reverse import DemandOptions, demand
     from .vehicle import load_vehicle
 
+    # every in-process workload on numba's code, as in a long-running process; otherwise the
+    # first ones would run an ahead-of-time build (made for one-shot commands, single-threaded)
+    # and the later ones numba's, whichever started it
+    _start_numba()
     pickup = load_vehicle("pickup-v8-5at")
     udds = get_cycle("udds")
     rules = api.default_rules()
