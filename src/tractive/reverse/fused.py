@@ -349,6 +349,10 @@ def _kernel(tau_o, w_o, a_o, half_dt, inv_dt, moving_t, moving_end_t, ratios, gb
                             reason_out[k, s] = OK
                             frac_out[k, s] = st_frac[c]
                             tmax_out[k, s] = st_tmax[c]
+        # The open converter and the coupled modes have a loop each, and each writes its states'
+        # columns itself: the same dozen store lines twice. With a shared inline helper taking the
+        # output arrays, numba put runs of 13 NRT_incref / NRT_decref calls in the compiled loop
+        # and the kernel took twice as long (3.18 against 1.59 ms, pickup on UDDS).
         for m in range(n_m):
             mode = modes[m]
             if mode == 1:
