@@ -187,3 +187,54 @@ def test_idle_in_drive_adds_stalled_converter_drag_at_stops():
     np.testing.assert_allclose(drive.engine_torque_nm[st] - neutral.engine_torque_nm[st], drag, rtol=1e-9)
     assert np.all(drive.fuel_g_per_s[st] > neutral.fuel_g_per_s[st])
     np.testing.assert_array_equal(drive.fuel_g_per_s[~st], neutral.fuel_g_per_s[~st])
+
+
+def _overrun_inputs(veh, gears=(1, 2)):
+    """Turbine speed and torque of the open converter in the given gears over UDDS, moving."""
+    from tractive.reverse.demand import wheel_demand
+    from tractive.units import RADPS_TO_RPM
+    cyc = get_cycle("udds")
+    wd = wheel_demand(veh, cyc)
+    tau_o, w_o, a_o = veh.driveline.transmission_output(wd.torque_nm, wd.speed_radps, wd.accel_radps2)
+    tau_t, w_t, a_t = veh.gearbox.input(tau_o, w_o, a_o)
+    tau_t = tau_t + veh.converter.turbine_inertia_kg_m2 * a_t
+    cols = [g - 1 for g in gears]
+    moving = ~wd.standstill
+    return (w_t[moving][:, cols] * RADPS_TO_RPM).ravel(), tau_t[moving][:, cols].ravel()
+
+
+def test_closed_throttle_speed_is_where_the_balance_changes_sign_where_plain_passes_cycle():
+    """In overrun an open converter can need more braking than the closed-throttle engine
+    gives; its speed is then where the converter and closed-throttle balance h(n) = g(n) - n
+    is zero (section 4.3.1.3). Where g's slope exceeds one, or g jumps (the engine's
+    closed-throttle torque less its accessories changes sign, and the converter's inversion
+    goes from the drive to the overrun branch), eight plain passes end on a 2-cycle of two
+    speeds some 4 % apart, an arbitrary one of them. The model's speed is a root of h or the
+    point where it changes sign, in the numpy reference here (the compiled kernel equals it
+    to 1e-9, tests/test_fused.py)."""
+    from tractive.reverse.demand import _closed_throttle_step, _open_converter
+    veh = load_vehicle("pickup-v8-5at")
+    conv, eng = veh.converter, veh.engine
+    n_t, tau_t = _overrun_inputs(veh)
+    alpha = np.zeros_like(n_t)
+    acc, idle, i_eng, mm = veh.accessories.torque_nm, eng.idle_rpm, veh.engine_side_inertia_kg_m2, eng.default_min_map_kpa
+    n_e, _, _ = _open_converter(conv, eng, acc, n_t, tau_t, np.ones_like(n_t), idle, i_eng, mm,
+                                np.ones(n_t.shape, bool), alpha_radps2=alpha)
+    n_free, t_free, _ = conv.invert_open(n_t, tau_t)
+    clamp = (n_free >= idle) & (t_free + acc(n_free) < eng.closed_throttle_torque_nm(n_free, mm))
+    assert clamp.sum() > 100
+
+    def h(n):
+        return _closed_throttle_step(conv, eng, acc, n, n_t[clamp], tau_t[clamp], alpha[clamp], idle, i_eng, mm) - n
+
+    def is_root(n):
+        d = 1e-7 * n
+        return (np.abs(h(n)) <= 1e-9 * n) | ((h(n - d) >= 0) & (h(n + d) <= 0)) | ((h(n - d) <= 0) & (h(n + d) >= 0))
+
+    # the plain passes alone end off the balance on some states
+    n = n_free[clamp]
+    for _ in range(8):
+        n = h(n) + n
+    assert (~is_root(n)).sum() >= 5
+    # the model: on it everywhere
+    assert is_root(n_e[clamp]).all()

@@ -245,17 +245,72 @@ def _open_converter(conv, eng, acc_fn, n_t, tau_t, dt, idle, i_eng, min_map, mov
     clamp = moving & ~creep & (tau_req < eng.closed_throttle_torque_nm(n_e, min_map)) & feedback
     if clamp.any():
         nt_c, tt_c, al_c = n_t[clamp], tau_t[clamp], alpha_e[clamp]
-        n_o = n_e[clamp]
+        passes = [n_e[clamp]]
         for _ in range(8):
-            t_avail = eng.closed_throttle_torque_nm(n_o, min_map) - acc_fn(n_o) - i_eng * al_c
-            sr_guess = nt_c / np.maximum(n_o, 1.0)
-            t_t_eff = np.maximum(tt_c, conv.torque_ratio_at(sr_guess) * t_avail)
-            n_new, _, _ = conv.invert_open(nt_c, t_t_eff)
-            n_o = np.maximum(n_new, idle)
+            passes.append(_closed_throttle_step(conv, eng, acc_fn, passes[-1], nt_c, tt_c, al_c, idle, i_eng, min_map))
+        n_o = _closed_throttle_root(conv, eng, acc_fn, *passes[-3:], nt_c, tt_c, al_c, idle, i_eng, min_map)
         # the converter relation is the final word: impeller torque from (N_e / K(SR))^2
         n_e[clamp] = n_o
         t_imp[clamp], brake[clamp] = _converter_at_engine_speed(conv, nt_c, tt_c, n_o)
     return n_e, t_imp, brake
+
+
+def _closed_throttle_step(conv, eng, acc_fn, n_o, n_t, tau_t, alpha, idle, i_eng, min_map):
+    """One pass of the closed-throttle fixed point: the engine speed at which the open converter
+    at turbine speed ``n_t`` passes the turbine torque that the engine at closed throttle absorbs
+    at ``n_o`` (its closed-throttle torque less accessories and inertia, through the torque
+    ratio), or the trace's own turbine torque ``tau_t`` when that is less negative."""
+    t_avail = eng.closed_throttle_torque_nm(n_o, min_map) - acc_fn(n_o) - i_eng * alpha
+    sr_guess = n_t / np.maximum(n_o, 1.0)
+    t_t_eff = np.maximum(tau_t, conv.torque_ratio_at(sr_guess) * t_avail)
+    n_new, _, _ = conv.invert_open(n_t, t_t_eff)
+    return np.maximum(n_new, idle)
+
+
+def _closed_throttle_root(conv, eng, acc_fn, n6, n7, n8, n_t, tau_t, alpha, idle, i_eng, min_map,
+                          iterations: int = 60, tol: float = 1e-12):
+    """The closed-throttle fixed point where eight plain passes have not found it.
+
+    ``n6``, ``n7``, ``n8`` are the last three passes (each g of the one before, g:
+    :func:`_closed_throttle_step`). Mostly the passes have converged, or converge
+    monotonically; then ``n8`` is kept, as before. Where g's slope exceeds one, or g jumps,
+    they settle in a 2-cycle instead: the last steps alternate in sign, so h(n) = g(n) - n
+    changes sign between ``n6`` and ``n7``. g jumps where the engine's closed-throttle torque
+    less its accessories changes sign: the converter's inversion then goes from its drive to
+    its overrun branch (the pickup at 3,291 rpm: 9 of its 6,850 open state-steps on UDDS, gears
+    1-2 in overrun, the 2-cycle's speeds 4 % apart; eight passes had ended on either, by
+    parity). The speed is then found where h changes sign, a root or the jump, by the Illinois
+    method (a regula falsi that halves the kept end's residual when the same end is kept
+    twice): to a residual of ``tol`` of the engine speed, or after ``iterations`` steps at the
+    jump. The compiled kernel decides as this does, but on its passes before convergence."""
+    def g(n, sel):
+        return _closed_throttle_step(conv, eng, acc_fn, n, n_t[sel], tau_t[sel], alpha[sel], idle, i_eng, min_map)
+
+    out = n8.copy()
+    h_a, h_b = n7 - n6, n8 - n7
+    converged = np.abs(n8 - n7) <= 1e-13 * n7
+    sel = np.flatnonzero((h_a * h_b < 0.0) & ~converged)
+    if sel.size == 0:
+        return out
+    a, b, h_a, h_b = n6[sel], n7[sel], h_a[sel], h_b[sel]
+    x = b.copy()
+    side = np.zeros(sel.size, np.int8)
+    live = np.ones(sel.size, bool)
+    for _ in range(iterations):
+        x = np.where(live, (a * h_b - b * h_a) / (h_b - h_a), x)
+        h_x = g(x, sel) - x
+        live &= ~(np.abs(h_x) <= tol * x)
+        if not live.any():
+            break
+        keep_a = live & (h_x * h_b > 0.0)          # x replaces b: a is kept
+        keep_b = live & ~keep_a
+        h_a = np.where(keep_a & (side == -1), 0.5 * h_a, h_a)
+        h_b = np.where(keep_b & (side == 1), 0.5 * h_b, h_b)
+        b, h_b = np.where(keep_a, x, b), np.where(keep_a, h_x, h_b)
+        a, h_a = np.where(keep_b, x, a), np.where(keep_b, h_x, h_a)
+        side = np.where(keep_a, -1, np.where(keep_b, 1, side)).astype(np.int8)
+    out[sel] = x
+    return out
 
 
 def _converter_at_engine_speed(conv, n_t, t_t_required, n_e):

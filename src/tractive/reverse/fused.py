@@ -206,6 +206,49 @@ def _engine_side(n_e, tau_req, brake, is_open, ep, ct_v, fl_v, fu_v, c, dfco, df
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _closed_throttle_step(n_o, n_t, tau_t, alpha, idle, i_eng, acc, cv, cvt):
+    """One pass of the closed-throttle fixed point (demand._closed_throttle_step): the engine
+    speed at which the open converter passes what the engine at closed throttle absorbs at
+    ``n_o`` (or the trace's own turbine torque, when that is less negative)."""
+    t_avail = (_uniform_row(n_o, cv.x0[_CT], cv.idx[_CT], cvt, _CT) - _accessory_torque(n_o, acc)
+               - i_eng * alpha)
+    sr_guess = n_t / max(n_o, 1.0)
+    t_t_eff = max(tau_t, _uniform_row(sr_guess, cv.x0[_TR], cv.idx[_TR], cvt, _TR) * t_avail)
+    return max(_invert_open_speed(n_t, t_t_eff, cv, cvt), idle)
+
+
+@njit(cache=True, error_model="numpy")
+def _closed_throttle_root(a, h_a, b, h_b, n_t, tau_t, alpha, idle, i_eng, acc, cv, cvt):
+    """demand._closed_throttle_root for one state: h(n) = g(n) - n changes sign between the
+    passes ``a`` and ``b`` (``h_a``, ``h_b``): the speed where it does, a root or g's jump, by
+    the Illinois method."""
+    x = b
+    side = 0
+    for _ in range(_ROOT_ITERATIONS):
+        x = (a * h_b - b * h_a) / (h_b - h_a)
+        h_x = _closed_throttle_step(x, n_t, tau_t, alpha, idle, i_eng, acc, cv, cvt) - x
+        if abs(h_x) <= _ROOT_TOL * x:
+            break
+        if h_x * h_b > 0.0:
+            b, h_b = x, h_x
+            if side == -1:
+                h_a *= 0.5
+            side = -1
+        else:
+            a, h_a = x, h_x
+            if side == 1:
+                h_b *= 0.5
+            side = 1
+    return x
+
+
+#: the closed-throttle fixed point's root search (a 2-cycle of the plain passes): at most this
+#: many Illinois steps, to a residual of this share of the engine speed
+_ROOT_ITERATIONS = 60
+_ROOT_TOL = 1e-12
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _open_converter(n_t, tau_t, alpha, use_own_alpha, n_pre_prev, rdt, k, idle, i_eng, acc, cv, cvt, feedback):
     """demand._open_converter for one (turbine speed, torque): returns (engine speed, impeller
     torque, brake power, engine speed before the closed-throttle fix).
@@ -226,20 +269,25 @@ def _open_converter(n_t, tau_t, alpha, use_own_alpha, n_pre_prev, rdt, k, idle, 
     if use_own_alpha:
         alpha = _step_rate(n_e, n_pre_prev, rdt, k) * RPM_TO_RADPS
     if feedback and not creep:
-        ct_x0, ct_idx = cv.x0[_CT], cv.idx[_CT]        # the closed-throttle curve of engine configuration 0
-        tau_ct = _uniform_row(n_e, ct_x0, ct_idx, cvt, _CT)
+        tau_ct = _uniform_row(n_e, cv.x0[_CT], cv.idx[_CT], cvt, _CT)   # engine configuration 0's
         if t_imp + i_eng * alpha + _accessory_torque(n_e, acc) < tau_ct:
             n_o = n_e
+            n_last = n_e
+            d_last = 0.0
+            d_prev = 0.0
+            done = False
             for _ in range(8):
-                t_avail = (_uniform_row(n_o, ct_x0, ct_idx, cvt, _CT)
-                           - _accessory_torque(n_o, acc) - i_eng * alpha)
-                sr_guess = n_t / max(n_o, 1.0)
-                t_t_eff = max(tau_t, _uniform_row(sr_guess, cv.x0[_TR], cv.idx[_TR], cvt, _TR) * t_avail)
-                n_new = max(_invert_open_speed(n_t, t_t_eff, cv, cvt), idle)
+                n_new = _closed_throttle_step(n_o, n_t, tau_t, alpha, idle, i_eng, acc, cv, cvt)
                 done = abs(n_new - n_o) <= 1e-13 * n_o      # converged: further passes change nothing
+                d_prev = d_last
+                d_last = n_new - n_o
+                n_last = n_o
                 n_o = n_new
                 if done:
                     break
+            if not done and d_prev * d_last < 0.0:          # the last passes alternate: h changes sign
+                n_o = _closed_throttle_root(n_last - d_prev, d_prev, n_last, d_last, n_t, tau_t, alpha, idle,
+                                            i_eng, acc, cv, cvt)
             # the converter relation is the final word: impeller torque from (N_e / K(SR))^2
             n_e = n_o
             t_imp, brake = _converter_at_engine_speed(n_t, tau_t, n_o, cv, cvt)
