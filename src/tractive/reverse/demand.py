@@ -227,7 +227,9 @@ def _open_converter(conv, eng, acc_fn, n_t, tau_t, dt, idle, i_eng, min_map, mov
       turbine torque the trace does not need.
     * When the engine would have to brake harder than its closed-throttle torque, it sits
       at closed throttle and the converter moves toward coupling; engine speed is found
-      by a few fixed-point iterations, and the brakes take the rest (section 4.3.1.3).
+      by eight fixed-point passes (:func:`_closed_throttle_step`), or where they settle in a
+      2-cycle by a root search between its two speeds (:func:`_closed_throttle_root`), and
+      the brakes take the rest (section 4.3.1.3).
     """
     n_e, t_imp, _ = conv.invert_open(n_t, tau_t)
     brake = np.zeros_like(n_t)
