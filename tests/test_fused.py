@@ -194,3 +194,18 @@ def _split_in_child(_):
     veh, cyc = load_vehicle("pickup-v8-5at"), get_cycle("hwfet")
     a, b = demand_fused(veh, cyc, split_at=0), demand_fused(veh, cyc, split_at=300)
     return bool(np.array_equal(a.fuel_g_per_s, b.fuel_g_per_s))
+
+
+def test_two_threads_on_maps_grade_and_uneven_steps_give_the_one_run_table():
+    """The split with the gearbox's static torque table (efficiency maps: its rows are split
+    too), a grade and steps of uneven length (each row's own dt)."""
+    veh = build_vehicle(_exotic_raw())
+    base = get_cycle("udds")
+    t = np.asarray(base.time_s, float)
+    uneven = np.cumsum(np.r_[0.0, np.where(np.arange(t.size - 1) % 3 == 0, 0.5, 1.25)])
+    cyc = DriveCycle("uneven hilly", uneven, np.asarray(base.speed_mps), 0.05 * np.sin(uneven / 30.0))
+    one = demand_fused(veh, cyc, split_at=0)
+    for h in (2, 500, 777, cyc.n_steps - 1):
+        two = demand_fused(veh, cyc, split_at=h)
+        for field in SPLIT_FIELDS:
+            np.testing.assert_array_equal(getattr(two, field), getattr(one, field), err_msg=f"{field}, split at {h}")
