@@ -2,9 +2,11 @@
 
 :func:`demand_fused` gives the same :class:`StateTable` as the vectorised model in
 :mod:`.demand` (kept there as the readable reference and the test oracle), but computes
-gearbox -> converter -> engine -> fuel for every state at a step in one numba loop that
-writes straight into the table's own arrays: no full-size temporaries, a few scalars of
-state per (gear, converter mode) carried from one step to the next.
+gearbox -> converter -> engine -> fuel for every state in one numba kernel that writes
+straight into the table's own arrays: no full-size temporaries (the gearbox's values of a
+block of 64 steps, a few scalars of state per (gear, converter mode) carried from one step to
+the next). A call runs the kernel over the two halves of the cycle on two threads
+(:func:`_run_kernel`; :func:`threads`, ``TRACTIVE_THREADS``).
 
 The vehicle-level terms that do not depend on the state (road load, wheel, axle, final
 drive, driveshaft, transfer case) are (T,) vectors computed by the same vectorised
@@ -13,7 +15,8 @@ functions the reference uses. Inside the loop every physical relation is a small
 convention in the reference has one obvious place to follow here:
 
 * ``_step_rate``: the time derivative of a speed over a step (the inertia terms),
-* ``_converter_open`` / ``_converter_at_engine_speed``: the converter (eqs. 2-23, 4-15),
+* ``_open_converter`` / ``_converter_at_engine_speed``: the converter (eqs. 2-23, 4-15), with
+  ``_closed_throttle_step`` / ``_closed_throttle_root`` for its closed-throttle fixed point,
 * ``_accessory_torque``: the accessory load (eq. 2-21),
 * ``_engine_side``: engine limits, fuel and feasibility (eqs. 4-18, 4-19).
 
